@@ -1,0 +1,1 @@
+"""The environment API, the particle physics and the wrappers."""

@@ -1,0 +1,148 @@
+"""The environment API: pure functions of keys, states and parameters (gymnax-style).
+
+    obs, state = env.reset(key, params)
+    obs, state, reward, done, info = env.step(key, state, actions, params)
+
+One environment: `obs [N, obs_dim]`, `reward [N]`, `done []`, actions `[N]` (discrete)
+or `[N, 2]` (continuous), `info` a dict of scalars holding the thesis metrics and
+`terminated` / `truncated`, kept apart so that a learner bootstraps through a
+time limit but not through a terminal state. `state` and `params` are
+`flax.struct` dataclasses; what decides shapes (number of agents, action type) is a
+field of the environment object, so params can be traced and vmapped over
+(domain randomisation), and `jax.vmap` over keys gives independent environments.
+
+Every array of a state, and every output, keeps its batch axes *last*
+(`[N, 2, *batch]`): `reset(key, params, batch_shape=(B,))` builds B environments in
+structure-of-arrays form, and `step` then advances them all at once with the batch
+axis innermost, which is what XLA vectorises best on a CPU. `VecEnv` in
+`envs.core.wrappers` presents such a batch with the batch axis first, as users expect.
+Parameter leaves are scalars, or `[*batch]` arrays for per-environment values; either
+broadcasts against trailing batch axes by the usual rules.
+
+Every state has a `time` field of shape `[*batch]`, and every params a `max_steps`.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, ClassVar, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.core import particles
+
+Reduction = Literal["sum", "mean", "max", "last"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Metric:
+    """How a per-step `info` entry becomes an episode metric (thesis tables)."""
+
+    reduction: Reduction
+    description: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Circle:
+    x: float
+    y: float
+    radius: float
+    color: tuple[int, int, int]
+    dashed: bool = False  # an outline only, such as a vision radius
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """What a frame shows, in world coordinates: filled circles and dashed outlines."""
+
+    circles: tuple[Circle, ...]
+    caption: str = ""
+
+
+class Environment(abc.ABC):
+    """Base class. Subclasses are frozen dataclasses whose fields are the static config."""
+
+    name: ClassVar[str]
+    metrics: ClassVar[Mapping[str, Metric]]
+    n_agents: int
+    continuous: bool
+
+    # --- what subclasses provide -------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def obs_dim(self) -> int: ...
+
+    @property
+    @abc.abstractmethod
+    def default_params(self) -> Any: ...
+
+    @abc.abstractmethod
+    def validate(self, params: Any) -> None:
+        """Raises ValueError, saying what is allowed, for out-of-range parameter values."""
+
+    @abc.abstractmethod
+    def reset(self, key: jax.Array, params: Any = None, batch_shape: tuple[int, ...] = ()) -> tuple[jax.Array, Any]:
+        """Initial observations `[N, obs_dim, *batch_shape]` and state."""
+
+    @abc.abstractmethod
+    def step_env(self, key: jax.Array, state: Any, actions: jax.Array, params: Any) -> tuple:
+        """One transition: (obs, state, reward, terminated, info). No time limit, no reset."""
+
+    @abc.abstractmethod
+    def scene(self, state: Any, params: Any) -> Scene:
+        """What to draw for one environment's state (host arrays)."""
+
+    # --- the API --------------------------------------------------------------------------
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        """Shape of one environment's joint action."""
+        return (self.n_agents, 2) if self.continuous else (self.n_agents,)
+
+    @property
+    def n_actions(self) -> int:
+        """Discrete actions per agent (5, MPE mapping), or the size of a continuous action (2)."""
+        return 2 if self.continuous else particles.N_DISCRETE_ACTIONS
+
+    def step(self, key: jax.Array, state: Any, actions: jax.Array, params: Any = None) -> tuple:
+        """Advances the environment(s) one step; done = terminated | time limit reached."""
+        params = self.default_params if params is None else params
+        self.check_actions(actions, state.time.shape)
+        obs, state, reward, terminated, info = self.step_env(key, state, actions, params)
+        truncated = (state.time >= params.max_steps) & ~terminated
+        info = {**info, "terminated": terminated, "truncated": truncated}
+        return obs, state, reward, terminated | truncated, info
+
+    def check_actions(self, actions: jax.Array, batch_shape: tuple[int, ...] = ()) -> None:
+        """Shapes are static, so a wrong action shape fails at trace time with this message."""
+        expected = self.action_shape + tuple(batch_shape)
+        if tuple(actions.shape) != expected:
+            kind = "continuous forces in [-1, 1]" if self.continuous else "integers in 0..4"
+            raise ValueError(f"{self.name}: actions must have shape {expected} ({kind}), got {tuple(actions.shape)}")
+        if not self.continuous and not jnp.issubdtype(actions.dtype, jnp.integer):
+            raise ValueError(f"{self.name}: discrete actions must be integers in 0..4, got dtype {actions.dtype}")
+
+    def sample_actions(self, key: jax.Array, batch_shape: tuple[int, ...] = ()) -> jax.Array:
+        """Uniformly random actions, the random policy of the tests and benchmarks."""
+        shape = self.action_shape + tuple(batch_shape)
+        if self.continuous:
+            return jax.random.uniform(key, shape, minval=-1.0, maxval=1.0)
+        return jax.random.randint(key, shape, 0, particles.N_DISCRETE_ACTIONS)
+
+
+def check(ok: Any, message: str) -> None:
+    """Raises ValueError(message) unless ok holds (everywhere, for per-environment params).
+    For concrete values, outside jit."""
+    if not np.all(ok):
+        raise ValueError(message)
+
+
+def host_state(state: Any, index: int | None = None) -> Any:
+    """A state as numpy arrays; `index` picks one environment of a trailing batch."""
+    state = jax.device_get(state)
+    if index is None:
+        return jax.tree.map(np.asarray, state)
+    return jax.tree.map(lambda x: np.asarray(x)[..., index], state)

@@ -1,0 +1,87 @@
+"""Episode metrics of a policy: many episodes at once, one scan, the thesis metrics.
+
+    metrics = envs.evaluate(env, key, "scripted", n_episodes=1000)
+    metrics["return"].mean(), metrics["collisions"].std()
+
+A policy is "scripted" (the environment's reference policy), "random", or a function
+`(key, obs [B, N, obs_dim], state) -> actions [B, N] or [B, N, 2]`.
+Each episode runs from a reset to its first `done`; every metric of `env.metrics` is
+reduced over those steps as it declares, and `return` is the sum over steps of the
+agents' mean reward.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.core.wrappers import VecEnv, unwrapped
+
+Policy = Callable[[jax.Array, jax.Array, Any], jax.Array]
+
+
+def named_policy(venv: VecEnv, policy: str | Policy, params: Any) -> Policy:
+    """The policy function for a name, in `venv`'s batch-first layout."""
+    if callable(policy):
+        return policy
+    if policy == "scripted":
+        return lambda key, obs, state: venv.scripted_actions(state, params)
+    if policy == "random":
+        return lambda key, obs, state: venv.sample_actions(key)
+    raise ValueError(f"policy must be 'scripted', 'random' or a function (key, obs, state) -> actions, got {policy!r}")
+
+
+def play(venv: VecEnv, policy: str | Policy, key: jax.Array, params: Any = None) -> tuple:
+    """One episode of every environment of `venv` from a reset, as one scan of
+    `max_steps` steps: (first state, per-step outputs). Per step: the state after it,
+    whether the episode was still running before it, the agents' mean reward, and
+    `info`. Steps after an episode's end are computed but marked not running."""
+    env = unwrapped(venv)
+    params = env.default_params if params is None else params
+    act = named_policy(venv, policy, params)
+    key_reset, key_run = jax.random.split(key)
+    obs, state = venv.reset(key_reset, params)
+
+    def body(carry, key):
+        obs, state, running = carry
+        key_act, key_step = jax.random.split(key)
+        obs, state, reward, done, info = venv.step(key_step, state, act(key_act, obs, state), params)
+        return (obs, state, running & ~done), (state, running, jnp.mean(reward, axis=1), info)
+
+    carry = (obs, state, jnp.ones((venv.n_envs,), bool))
+    _, steps = jax.lax.scan(body, carry, jax.random.split(key_run, int(params.max_steps)))
+    return state, steps
+
+
+def episode_metrics(env: Any, policy: str | Policy, n_episodes: int, params: Any = None) -> Callable:
+    """A pure function `key -> {metric: [n_episodes]}`, to jit (and vmap over keys)."""
+    env = unwrapped(env)
+    venv = VecEnv(env, n_episodes)
+
+    def run(key: jax.Array) -> dict[str, jax.Array]:
+        _, (_, valid, reward, info) = play(venv, policy, key, params)
+        length = jnp.sum(valid, axis=0)
+        out = {"return": jnp.sum(jnp.where(valid, reward, 0.0), axis=0), "length": length}
+        for name, metric in env.metrics.items():
+            value = info[name].astype(reward.dtype)
+            if metric.reduction in ("sum", "mean"):
+                total = jnp.sum(jnp.where(valid, value, 0.0), axis=0)
+                out[name] = total if metric.reduction == "sum" else total / length
+            elif metric.reduction == "max":
+                out[name] = jnp.max(jnp.where(valid, value, -jnp.inf), axis=0)
+            else:  # last valid step
+                out[name] = jnp.take_along_axis(value, (length - 1)[None], axis=0)[0]
+        return out
+
+    return run
+
+
+def evaluate(
+    env: Any, key: jax.Array, policy: str | Policy = "scripted", n_episodes: int = 1000, params: Any = None
+) -> dict[str, np.ndarray]:
+    """Per-episode metrics of `policy` over `n_episodes` episodes, as numpy arrays."""
+    return jax.device_get(jax.jit(episode_metrics(env, policy, n_episodes, params))(key))

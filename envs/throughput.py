@@ -1,0 +1,64 @@
+"""Throughput of random-action rollouts: the measurement behind `make train`'s demo and
+benchmarks/env_throughput.py."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from envs.core.wrappers import VecEnv
+
+
+def rollout_inputs(venv: VecEnv, n_steps: int, seed: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(reset key, step keys `[n_steps]`, random actions `[n_steps, n_envs, ...]`), drawn
+    ahead so that a timed rollout holds the environment alone."""
+    key_reset, key_steps, key_actions = jax.random.split(jax.random.key(seed), 3)
+    actions = jax.jit(jax.vmap(venv.sample_actions))(jax.random.split(key_actions, n_steps))
+    return key_reset, jax.random.split(key_steps, n_steps), actions
+
+
+def rollout(venv: VecEnv, params: Any = None) -> Callable:
+    """A jitted `(reset key, step keys, actions) -> (last obs, summed reward)`: a reset, then
+    one `lax.scan` step per action. The observation stays in the carry, so it is computed
+    every step, as a policy would need it, rather than optimised away."""
+
+    def run(key_reset, step_keys, actions):
+        obs, state = venv.reset(key_reset, params)
+
+        def body(carry, inputs):
+            obs, state, total = carry
+            key, action = inputs
+            obs, state, reward, _, _ = venv.step(key, state, action, params)
+            return (obs, state, total + reward), None
+
+        carry = (obs, state, jnp.zeros((venv.n_envs, venv.n_agents)))
+        (obs, _, total), _ = jax.lax.scan(body, carry, (step_keys, actions))
+        return obs, total
+
+    return jax.jit(run)
+
+
+def jax_runner(run: Callable, inputs: Sequence[tuple]) -> Callable[[int], Any]:
+    """`i -> run(*inputs[i])`, waiting for the result."""
+    return lambda i: jax.block_until_ready(run(*inputs[i]))
+
+
+def best_times(runs: Mapping[str, Callable[[int], Any]], repeats: int = 3) -> dict[str, float]:
+    """Best time in seconds of each `run(i)`, i = 1..repeats, after a call `run(0)` that
+    compiles or warms up. Within a round the runs take turns, so that all of them meet
+    the same machine. A run that times itself returns its seconds as a float; any other
+    run is timed by the wall clock."""
+    for run in runs.values():
+        run(0)
+    best = dict.fromkeys(runs, float("inf"))
+    for i in range(1, repeats + 1):
+        for name, run in runs.items():
+            start = time.perf_counter()
+            result = run(i)
+            seconds = result if isinstance(result, float) else time.perf_counter() - start
+            best[name] = min(best[name], seconds)
+    return best

@@ -1,0 +1,138 @@
+"""API conformance of every registered environment: shapes, jit, vmap, retracing, layouts."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs.core.wrappers import unwrapped
+
+NAMES = envs.names()
+
+
+def batch_first(tree):
+    return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), tree)
+
+
+@pytest.fixture(scope="module", params=NAMES)
+def env(request):
+    return envs.make(request.param)
+
+
+def test_reset_and_step_shapes(env):
+    key = jax.random.key(0)
+    obs, state = jax.jit(env.reset)(key)
+    n = env.n_agents
+    assert obs.shape == (n, env.obs_dim) and obs.dtype == jnp.float32
+    assert int(state.time) == 0
+    actions = env.sample_actions(key)
+    assert actions.shape == env.action_shape
+    obs, state, reward, done, info = jax.jit(env.step)(key, state, actions)
+    assert obs.shape == (n, env.obs_dim)
+    assert reward.shape == (n,)
+    assert done.shape == () and done.dtype == jnp.bool_
+    assert set(env.metrics) | {"terminated", "truncated", "final_obs"} <= set(info)
+    for name in set(env.metrics) | {"terminated", "truncated"}:
+        assert info[name].shape == (), name
+    assert info["final_obs"].shape == obs.shape
+    assert bool(jnp.all(jnp.isfinite(obs))) and bool(jnp.all(jnp.isfinite(reward)))
+
+
+def test_step_and_reset_trace_once(env):
+    chex.clear_trace_counter()  # the counter is keyed by function, shared across parameters
+    reset = jax.jit(chex.assert_max_traces(env.reset, n=1))
+    step = jax.jit(chex.assert_max_traces(env.step, n=1))
+    keys = jax.random.split(jax.random.key(1), 3)
+    _, state = reset(keys[0])
+    _, state = reset(keys[1])
+    for key in keys:
+        _, state, *_ = step(key, state, env.sample_actions(key))
+
+
+def test_vmap_over_keys_gives_independent_environments(env):
+    keys = jax.random.split(jax.random.key(2), 4)
+    obs, states = jax.vmap(env.reset)(keys)
+    assert obs.shape == (4, env.n_agents, env.obs_dim)
+    assert len({tuple(np.asarray(p).ravel().round(6)) for p in states.agent_pos}) == 4
+    actions = jax.vmap(env.sample_actions)(keys)
+    obs, states, reward, done, _ = jax.jit(jax.vmap(env.step))(keys, states, actions)
+    assert reward.shape == (4, env.n_agents) and done.shape == (4,)
+
+
+def test_vmap_over_params(env):
+    """Params are traced: a batch of two agent sizes changes who collides."""
+    base = env.default_params
+    params = jax.tree.map(lambda *x: jnp.stack(x), base.replace(agent_size=0.15), base.replace(agent_size=1.5))
+    _, state = env.reset(jax.random.key(3))
+    actions = jnp.zeros(env.action_shape, jnp.float32 if env.continuous else jnp.int32)
+    step = jax.jit(jax.vmap(env.step, in_axes=(None, None, None, 0)))
+    _, _, _, _, info = step(jax.random.key(4), state, actions, params)
+    # With size 1.5 every pair of agents in [-1, 1]^2 overlaps.
+    n_pairs = env.n_agents * (env.n_agents - 1) / 2
+    assert float(info["collisions"][1]) == n_pairs
+    assert float(info["collisions"][0]) <= n_pairs
+
+
+def test_vec_env_steps_like_vmapped_single_environments(env):
+    raw = unwrapped(env)
+    vec = envs.VecEnv(raw, 5)
+    key = jax.random.key(5)
+    obs, soa_state = vec.reset(key)
+    actions = vec.sample_actions(key)
+    v_obs, v_state, v_reward, v_done, v_info = jax.jit(vec.step)(key, soa_state, actions)
+    keys = jax.random.split(key, 5)
+    m_obs, m_state, m_reward, m_done, m_info = jax.jit(jax.vmap(raw.step))(keys, batch_first(soa_state), actions)
+    np.testing.assert_allclose(v_obs, m_obs, atol=1e-6)
+    np.testing.assert_allclose(v_reward, m_reward, atol=1e-6)
+    np.testing.assert_array_equal(v_done, m_done)
+    for a, b in zip(jax.tree.leaves(batch_first(v_state)), jax.tree.leaves(m_state)):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    for name in env.metrics:
+        np.testing.assert_allclose(v_info[name], m_info[name], atol=1e-5, err_msg=name)
+
+
+def test_auto_reset_starts_a_new_episode_at_the_time_limit(env):
+    short = envs.make(env.name, max_steps=3)
+    step = jax.jit(short.step)
+    _, state = short.reset(jax.random.key(6))
+    start = state.agent_pos
+    hold = jnp.zeros(short.action_shape, jnp.float32 if short.continuous else jnp.int32)
+    for t in range(3):
+        obs, state, _, done, info = step(jax.random.key(7 + t), state, hold)
+    assert bool(done) and bool(info["truncated"]) and not bool(info["terminated"])
+    assert int(state.time) == 0
+    assert not np.allclose(state.agent_pos, start)
+    assert not np.allclose(obs, info["final_obs"])
+
+
+def test_vec_env_resets_only_finished_environments():
+    vec = envs.VecEnv(envs.make("cn", max_steps=2), 3)
+    _, state = vec.reset(jax.random.key(8))
+    state = state.replace(time=jnp.array([0, 1, 0]))  # environment 1 reaches the limit first
+    before = state.agent_pos
+    obs, state, _, done, _ = jax.jit(vec.step)(jax.random.key(9), state, vec.sample_actions(jax.random.key(10)))
+    np.testing.assert_array_equal(done, [False, True, False])
+    np.testing.assert_array_equal(state.time, [1, 0, 1])
+    assert not np.allclose(state.agent_pos[..., 1], before[..., 1] + 0.0, atol=0.05)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_continuous_actions(name):
+    env = envs.make(name, continuous=True)
+    key = jax.random.key(11)
+    _, state = env.reset(key)
+    actions = env.sample_actions(key)
+    assert actions.shape == (env.n_agents, 2) and env.n_actions == 2
+    obs, state, reward, _, _ = jax.jit(env.step)(key, state, actions)
+    assert obs.shape == (env.n_agents, env.obs_dim) and bool(jnp.all(jnp.isfinite(reward)))
+
+
+def test_any_number_of_agents():
+    for n in (1, 2, 6):
+        env = envs.make("cn", n_agents=n)
+        obs, state = env.reset(jax.random.key(n))
+        assert obs.shape == (n, 6 * n) == (n, env.obs_dim)  # 18 for 3 agents, as mpe2
+        obs, *_ = jax.jit(env.step)(jax.random.key(0), state, env.sample_actions(jax.random.key(1)))
+        assert obs.shape == (n, env.obs_dim)

@@ -1,0 +1,51 @@
+"""Step-by-step parity of Cooperative Navigation with mpe2.simple_spread_v3 (the MPE reference)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs.navigation import NavigationState
+
+simple_spread_v3 = pytest.importorskip("mpe2.simple_spread_v3")
+
+N_AGENTS, N_STEPS, TOLERANCE = 3, 100, 1e-5
+
+
+@pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
+@pytest.mark.parametrize("crowded", [False, True], ids=["spread", "crowded"])
+def test_positions_observations_and_rewards_match_mpe2(continuous, crowded):
+    reference = simple_spread_v3.parallel_env(N=N_AGENTS, local_ratio=0.5, max_cycles=N_STEPS, continuous_actions=continuous)
+    reference.reset(seed=3)
+    world = reference.unwrapped.world
+    if crowded:  # start in contact, so that the softplus contact force is exercised
+        for i, agent in enumerate(world.agents):
+            agent.state.p_pos = np.array([0.1 * i, 0.05 * i])
+    env = envs.make("cn", n_agents=N_AGENTS, continuous=continuous, auto_reset=False)
+    state = NavigationState(
+        agent_pos=jnp.asarray(np.stack([a.state.p_pos for a in world.agents]), jnp.float32),
+        agent_vel=jnp.zeros((N_AGENTS, 2)),
+        landmark_pos=jnp.asarray(np.stack([lm.state.p_pos for lm in world.landmarks]), jnp.float32),
+        time=jnp.zeros((), jnp.int32),
+    )
+    step = jax.jit(env.step)
+    rng = np.random.default_rng(0)
+    collisions = 0.0
+    for _ in range(N_STEPS):
+        if continuous:  # mpe2's 5-wide action a is the force (a[2] - a[1], a[4] - a[3])
+            wide = rng.uniform(0, 1, (N_AGENTS, 5)).astype(np.float32)
+            ours = jnp.asarray(np.stack([wide[:, 2] - wide[:, 1], wide[:, 4] - wide[:, 3]], axis=1))
+        else:
+            wide = rng.integers(0, 5, N_AGENTS)
+            ours = jnp.asarray(wide, jnp.int32)
+        ref_obs, ref_reward, _, _, _ = reference.step({name: wide[i] for i, name in enumerate(reference.agents)})
+        obs, state, reward, _, info = step(jax.random.key(0), state, ours)
+        collisions += float(info["collisions"])
+        agents = reference.possible_agents
+        np.testing.assert_allclose(state.agent_pos, np.stack([a.state.p_pos for a in world.agents]), atol=TOLERANCE)
+        np.testing.assert_allclose(state.agent_vel, np.stack([a.state.p_vel for a in world.agents]), atol=TOLERANCE)
+        np.testing.assert_allclose(obs, np.stack([ref_obs[a] for a in agents]), atol=TOLERANCE)
+        np.testing.assert_allclose(reward, np.array([ref_reward[a] for a in agents]), atol=TOLERANCE)
+    if crowded:
+        assert collisions > 0, "the crowded start should produce contacts"

@@ -1,0 +1,33 @@
+"""Each task's scripted reference policy scores clearly above a random policy."""
+
+import jax
+import numpy as np
+import pytest
+
+import envs
+
+N_EPISODES = 64
+
+
+@pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
+@pytest.mark.parametrize("name", envs.names())
+def test_scripted_policy_beats_random(name, continuous):
+    env = envs.make(name, continuous=continuous)
+    key = jax.random.key(0)
+    scripted = envs.evaluate(env, key, "scripted", N_EPISODES)["return"]
+    random = envs.evaluate(env, key, "random", N_EPISODES)["return"]
+    gap = scripted.mean() - random.mean()
+    standard_error = np.sqrt(scripted.var() / N_EPISODES + random.var() / N_EPISODES)
+    assert gap > 10 * standard_error, (scripted.mean(), random.mean(), standard_error)
+    assert gap > 0.5 * abs(random.mean()), (scripted.mean(), random.mean())
+
+
+def test_scripted_policies_solve_the_coordination_tasks():
+    """Beyond the return: the phase-based tasks are actually completed."""
+    key = jax.random.key(1)
+    sync = envs.evaluate(envs.make("sync_cn"), key, "scripted", N_EPISODES)
+    assert sync["sync_occupation"].mean() > 50 and sync["not_sync_occupation"].mean() < 5
+    sequential = envs.evaluate(envs.make("sequential_cn"), key, "scripted", N_EPISODES)
+    assert (sequential["phase"] == 2).mean() > 0.9 and sequential["length"].mean() < 40
+    swapping = envs.evaluate(envs.make("swapping_cn"), key, "scripted", N_EPISODES)
+    assert (swapping["phase"] == 2).mean() > 0.9 and swapping["length"].mean() < 60
