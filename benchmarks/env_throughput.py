@@ -4,8 +4,10 @@ Cooperative Navigation with 3 agents, random discrete actions, 25-step episodes 
 peers' default, so that every framework resets equally often), B parallel
 environments, 100 steps per rollout, actions drawn before the rollout. Env-steps per
 second (one step of one environment counts 1), best of 3 timed runs after one that
-compiles / warms up; the JAX frameworks take turns within each round of timing, and
-VMAS and mpe2 run right after, each in a process of its own:
+compiles / warms up, each timed run being as many back-to-back rollouts as fill 50 ms
+(as `timeit` does: one rollout of one environment lasts well under a millisecond); the
+JAX frameworks take turns within each round of timing, and VMAS and mpe2 run right
+after, each in a process of its own:
 
 - marljax: `envs.VecEnv(envs.make("cn"), B)`, a reset and one `lax.scan` over the steps
   (observations carried, so they are computed every step), as `envs.throughput.rollout`;
@@ -15,7 +17,8 @@ VMAS and mpe2 run right after, each in a process of its own:
 - mpe2 `simple_spread_v3`: numpy, one environment (its rate does not depend on B:
   B environments would run one after another).
 
-Writes a markdown table with the ratios into benchmarks/results/env_throughput.md.
+Writes a markdown table with the ratios into benchmarks/results/env_throughput.md, and
+quotes it in README.md.
 Run with `make bench` (installs the peers into .venv-bench).
 """
 
@@ -38,6 +41,7 @@ import envs
 from envs.throughput import best_times, jax_runner, rollout, rollout_inputs
 
 N_AGENTS, EPISODE = 3, 25
+DEFAULT_OUT = Path(__file__).parent / "results" / "env_throughput.md"
 
 
 def vmapped_runner(reset: Callable, step: Callable, batch: int, inputs: list) -> Callable[[int], object]:
@@ -153,7 +157,7 @@ def main() -> None:
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 8192])
     parser.add_argument("--n-steps", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env_throughput.md")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file; the default one is also quoted in README.md")
     parser.add_argument("--peer", choices=sorted(PEER_RUNNERS), help=argparse.SUPPRESS)  # worker mode
     args = parser.parse_args()
     if min(args.batch_sizes) < 1 or args.n_steps < 1 or args.repeats < 1:
@@ -183,7 +187,8 @@ def main() -> None:
         f"Measured {datetime.date.today().isoformat()} on {machine()}.",
         f"Versions: {versions()}.",
         f"Random discrete actions, {EPISODE}-step episodes, {args.n_steps} steps per rollout, env-steps per second,"
-        f" best of {args.repeats} after compilation; all measured in this one run (`make bench`), the JAX ones taking"
+        f" best of {args.repeats} after compilation, each timed run as many back-to-back rollouts as fill 50 ms;"
+        " all measured in this one run (`make bench`), the JAX ones taking"
         " turns within each round of timing so that they meet the same machine, VMAS and mpe2 right after in"
         " processes of their own (torch's spinning OpenMP threads would otherwise take a core from the JAX runs)."
         " Actions are drawn before each rollout, so the timed loop holds the environment alone.",
@@ -205,6 +210,26 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+    if args.out == DEFAULT_OUT:
+        quote_in_readme(rows)
+
+
+def quote_in_readme(rows: list) -> None:
+    """Rewrites the table between the README's env-throughput markers from this run."""
+    readme = Path(__file__).parent.parent / "README.md"
+    start, end = "<!-- env-throughput -->\n", "<!-- /env-throughput -->"
+    text = readme.read_text()
+    if start not in text or end not in text:
+        return
+    table = ["| B | marljax | JaxMARL | VMAS | mpe2 | / fastest peer |", "|---:|---:|---:|---:|---:|---:|"]
+    for batch, r in rows:
+        fastest = max(r["JaxMARL"], r["VMAS"], r["mpe2"])
+        table.append(
+            f"| {batch} | {r['marljax']:,.0f} | {r['JaxMARL']:,.0f} | {r['VMAS']:,.0f} | {r['mpe2']:,.0f} "
+            f"| {r['marljax'] / fastest:.1f}x |"
+        )
+    head, rest = text.split(start, 1)
+    readme.write_text(head + start + "\n".join(table) + "\n" + end + rest.split(end, 1)[1])
 
 
 if __name__ == "__main__":

@@ -47,18 +47,27 @@ def jax_runner(run: Callable, inputs: Sequence[tuple]) -> Callable[[int], Any]:
     return lambda i: jax.block_until_ready(run(*inputs[i]))
 
 
-def best_times(runs: Mapping[str, Callable[[int], Any]], repeats: int = 3) -> dict[str, float]:
-    """Best time in seconds of each `run(i)`, i = 1..repeats, after a call `run(0)` that
-    compiles or warms up. Within a round the runs take turns, so that all of them meet
-    the same machine. A run that times itself returns its seconds as a float; any other
-    run is timed by the wall clock."""
-    for run in runs.values():
-        run(0)
+def best_times(runs: Mapping[str, Callable[[int], Any]], repeats: int = 3, min_seconds: float = 0.05) -> dict[str, float]:
+    """Best time in seconds of one `run(i)`, over rounds i = 1..repeats, after calls
+    `run(0)` that compile or warm up. A round times as many back-to-back calls of a run
+    as fill `min_seconds` (as `timeit` does), since a rollout of one environment lasts
+    well under a millisecond, where one call's timing is mostly jitter. Within a round
+    the runs take turns, so that all of them meet the same machine. A run that times
+    itself returns its seconds as a float and is called once per round."""
+    calls = {}
+    for name, run in runs.items():
+        if isinstance(run(0), float):
+            calls[name] = 1
+            continue
+        start = time.perf_counter()
+        run(0)  # compiled now: this call tells how many fill min_seconds
+        calls[name] = max(1, int(min_seconds / (time.perf_counter() - start)))
     best = dict.fromkeys(runs, float("inf"))
     for i in range(1, repeats + 1):
         for name, run in runs.items():
             start = time.perf_counter()
-            result = run(i)
-            seconds = result if isinstance(result, float) else time.perf_counter() - start
+            for _ in range(calls[name]):
+                result = run(i)
+            seconds = result if isinstance(result, float) else (time.perf_counter() - start) / calls[name]
             best[name] = min(best[name], seconds)
     return best

@@ -41,17 +41,18 @@ class DemoConfig:
 
 
 def run(config: DemoConfig) -> None:
+    """Raises ValueError, saying what is allowed, for a bad setting."""
     names = envs.names() if config.env == "all" else (config.env,)
-    for value, name in ((config.n_steps, "n_steps"), (config.n_episodes, "n_episodes")):
+    for value, name in ((config.n_envs, "n_envs"), (config.n_steps, "n_steps"), (config.n_episodes, "n_episodes")):
         if value < 1:
-            raise SystemExit(f"{name} must be >= 1, got {value}")
+            raise ValueError(f"{name} must be >= 1, got {value}")
+    envs_made = [envs.make(name) for name in names]  # unknown names fail here, before any compilation
     console = Console()
     table = Table(title=f"marljax environments on {jax.devices()[0].platform}")
-    for column in ("env", "agents", f"steps/s (B={config.n_envs})", "scripted return", "random return", "GIF"):
+    for column in ("env", "agents", f"env-steps/s (B={config.n_envs})", "scripted return", "random return"):
         table.add_column(column)
     key = jax.random.key(config.seed)
-    for name in names:
-        env = envs.make(name)
+    for name, env in zip(names, envs_made):
         venv = envs.VecEnv(env, config.n_envs)
         inputs = [rollout_inputs(venv, config.n_steps, seed) for seed in range(4)]
         rate = config.n_envs * config.n_steps / best_times({name: jax_runner(rollout(venv), inputs)})[name]
@@ -62,15 +63,14 @@ def run(config: DemoConfig) -> None:
             str(env.n_agents),
             f"{rate:,.0f}",
             *(f"{np.mean(r):.1f} ± {np.std(r):.1f}" for r in returns.values()),
-            str(gif),
         )
         console.print(f"{name}: {rate:,.0f} env-steps/s, GIF {gif}")
     console.print(table)
 
 
-def main() -> None:
+def main(args: list[str] | None = None) -> None:
     try:
-        run(tyro.cli(DemoConfig))
+        run(tyro.cli(DemoConfig, args=args))
     except ValueError as error:  # bad environment names and settings
         raise SystemExit(f"error: {error}") from None
 
