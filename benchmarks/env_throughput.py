@@ -10,7 +10,7 @@ JAX frameworks take turns within each round of timing, and VMAS and mpe2 run rig
 after, each in a process of its own:
 
 - marljax: `envs.VecEnv(envs.make("cn"), B)`, a reset and one `lax.scan` over the steps
-  (observations carried, so they are computed every step), as `envs.throughput.rollout`;
+  (observations carried, so they are computed every step), as `envs.throughput.make_rollout`;
 - marljax vmap: the same environment, `jax.vmap` over its single-environment step;
 - JaxMARL `MPE_simple_spread_v3`: `jax.vmap` over B, `lax.scan` over steps, the same;
 - VMAS `simple_spread`: torch on the CPU, `num_envs = B`, reset when the episodes end;
@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from envs.throughput import best_times, jax_runner, rollout, rollout_inputs
+from envs.throughput import best_times, jax_runner, make_rollout, rollout_inputs
 
 N_AGENTS, EPISODE = 3, 25
 DEFAULT_OUT = Path(__file__).parent / "results" / "env_throughput.md"
@@ -171,7 +171,8 @@ def main() -> None:
         venv = envs.VecEnv(envs.make("cn", n_agents=N_AGENTS, max_steps=EPISODE), batch)
         inputs = [rollout_inputs(venv, args.n_steps, seed) for seed in range(args.repeats + 1)]
         runs = {
-            "marljax": jax_runner(rollout(venv), inputs),
+            "marljax": jax_runner(make_rollout(venv), inputs),
+            "marljax staggered": jax_runner(make_rollout(venv, staggered=True), inputs),
             "marljax vmap": vmap_runner(venv, inputs),
             "JaxMARL": jaxmarl_runner(venv, inputs),
         }
@@ -194,19 +195,16 @@ def main() -> None:
         " Actions are drawn before each rollout, so the timed loop holds the environment alone.",
         "mpe2 steps one environment: its rate does not grow with B (B environments would run one after another).",
         "",
-        "`marljax` is `VecEnv` (structure of arrays, batch axis last inside); `marljax vmap` is `jax.vmap` over the"
-        " single-environment step of the same environment (batch axis first), to show what the layout is worth.",
+        "`marljax` is `VecEnv` (structure of arrays, batch axis last inside). All its episodes start together and so"
+        " end together, as in training with fixed-length episodes: the auto-reset, under `lax.cond`, then runs on 4"
+        " steps in 100. `marljax staggered` starts each environment at a random time of its episode, so that some"
+        " episode ends on nearly every step and the reset runs on nearly every step (the worst case; JaxMARL's"
+        " vmapped auto-reset computes a reset on every step whatever happens). `marljax vmap` is `jax.vmap` over"
+        " the single-environment step of the same environment (batch axis first; its reset becomes a select that"
+        " runs on every step).",
         "",
-        "| B | marljax | marljax vmap | JaxMARL | VMAS | mpe2 | / JaxMARL | / VMAS | / mpe2 | / fastest peer | VecEnv / vmap |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        *markdown_table(rows, FULL_COLUMNS),
     ]
-    for batch, r in rows:
-        fastest = max(r["JaxMARL"], r["VMAS"], r["mpe2"])
-        lines.append(
-            f"| {batch} | {r['marljax']:,.0f} | {r['marljax vmap']:,.0f} | {r['JaxMARL']:,.0f} | {r['VMAS']:,.0f} "
-            f"| {r['mpe2']:,.0f} | {r['marljax'] / r['JaxMARL']:.1f}x | {r['marljax'] / r['VMAS']:.1f}x "
-            f"| {r['marljax'] / r['mpe2']:.1f}x | {r['marljax'] / fastest:.1f}x | {r['marljax'] / r['marljax vmap']:.1f}x |"
-        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
@@ -219,17 +217,46 @@ def quote_in_readme(rows: list) -> None:
     readme = Path(__file__).parent.parent / "README.md"
     start, end = "<!-- env-throughput -->\n", "<!-- /env-throughput -->"
     text = readme.read_text()
-    if start not in text or end not in text:
-        return
-    table = ["| B | marljax | JaxMARL | VMAS | mpe2 | / fastest peer |", "|---:|---:|---:|---:|---:|---:|"]
-    for batch, r in rows:
-        fastest = max(r["JaxMARL"], r["VMAS"], r["mpe2"])
-        table.append(
-            f"| {batch} | {r['marljax']:,.0f} | {r['JaxMARL']:,.0f} | {r['VMAS']:,.0f} | {r['mpe2']:,.0f} "
-            f"| {r['marljax'] / fastest:.1f}x |"
-        )
-    head, rest = text.split(start, 1)
-    readme.write_text(head + start + "\n".join(table) + "\n" + end + rest.split(end, 1)[1])
+    if start in text and end in text:
+        head, rest = text.split(start, 1)
+        readme.write_text(head + start + "\n".join(markdown_table(rows, README_COLUMNS)) + "\n" + end + rest.split(end, 1)[1])
+
+
+def _fastest_peer(rates: dict) -> float:
+    return max(rates["JaxMARL"], rates["VMAS"], rates["mpe2"])
+
+
+def _rate(name: str):
+    return name, lambda rates: f"{rates[name]:,.0f}"
+
+
+def _ratio(header: str, numerator: str, denominator):
+    divide = denominator if callable(denominator) else (lambda rates: rates[denominator])
+    return header, lambda rates: f"{rates[numerator] / divide(rates):.1f}x"
+
+
+FULL_COLUMNS = [
+    *map(_rate, ["marljax", "marljax staggered", "marljax vmap", "JaxMARL", "VMAS", "mpe2"]),
+    _ratio("/ JaxMARL", "marljax", "JaxMARL"),
+    _ratio("/ VMAS", "marljax", "VMAS"),
+    _ratio("/ mpe2", "marljax", "mpe2"),
+    _ratio("/ fastest peer", "marljax", _fastest_peer),
+    _ratio("staggered / fastest peer", "marljax staggered", _fastest_peer),
+    _ratio("VecEnv / vmap", "marljax", "marljax vmap"),
+]
+README_COLUMNS = [
+    *map(_rate, ["marljax", "marljax staggered", "JaxMARL", "VMAS", "mpe2"]),
+    _ratio("/ fastest peer", "marljax", _fastest_peer),
+    _ratio("staggered / fastest peer", "marljax staggered", _fastest_peer),
+]
+
+
+def markdown_table(rows: list, columns: list) -> list[str]:
+    """Lines of a markdown table: a row per batch size, a column per (header, format)."""
+    lines = ["| B | " + " | ".join(header for header, _ in columns) + " |", "|---:" * (len(columns) + 1) + "|"]
+    for batch, rates in rows:
+        lines.append(f"| {batch} | " + " | ".join(cell(rates) for _, cell in columns) + " |")
+    return lines
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from envs.core.particles import PhysicsParams
 from envs.core.wrappers import AutoReset, VecEnv
 from envs.evaluation import episode_metrics, evaluate
 from envs.registry import make, names
-from envs.render import render_frames, rollout, save_gif
+from envs.render import record_episode, render_frames, save_gif
 
 __all__ = [
     "AutoReset",
@@ -29,6 +29,6 @@ __all__ = [
     "make",
     "names",
     "render_frames",
-    "rollout",
+    "record_episode",
     "save_gif",
 ]

@@ -35,13 +35,21 @@ def named_policy(venv: VecEnv, policy: str | Policy, params: Any) -> Policy:
     raise ValueError(f"policy must be 'scripted', 'random' or a function (key, obs, state) -> actions, got {policy!r}")
 
 
-def play(venv: VecEnv, policy: str | Policy, key: jax.Array, params: Any = None) -> tuple:
-    """One episode of every environment of `venv` from a reset, as one scan of
-    `max_steps` steps: (first state, per-step outputs). Per step: the state after it,
-    whether the episode was still running before it, the agents' mean reward, and
-    `info`. Steps after an episode's end are computed but marked not running."""
+def episode_steps(params: Any) -> int:
+    """Steps of a scan that holds every episode: the largest `max_steps` (params may
+    hold one per environment). Needs concrete params."""
+    return int(np.max(np.asarray(params.max_steps)))
+
+
+def play(venv: VecEnv, policy: str | Policy, key: jax.Array, params: Any = None, n_steps: int | None = None) -> tuple:
+    """One episode of every environment of `venv` from a reset, as one scan of `n_steps`
+    steps (default: `episode_steps(params)`): (first state, per-step outputs). Per step:
+    the state after it, whether the episode was still running before it, the agents'
+    mean reward, and `info`. Steps after an episode's end are computed but marked not
+    running."""
     env = unwrapped(venv)
-    params = env.default_params if params is None else params
+    params = env.resolve(params)
+    n_steps = episode_steps(params) if n_steps is None else n_steps
     act = named_policy(venv, policy, params)
     key_reset, key_run = jax.random.split(key)
     obs, state = venv.reset(key_reset, params)
@@ -53,7 +61,7 @@ def play(venv: VecEnv, policy: str | Policy, key: jax.Array, params: Any = None)
         return (obs, state, running & ~done), (state, running, jnp.mean(reward, axis=1), info)
 
     carry = (obs, state, jnp.ones((venv.n_envs,), bool))
-    _, steps = jax.lax.scan(body, carry, jax.random.split(key_run, int(params.max_steps)))
+    _, steps = jax.lax.scan(body, carry, jax.random.split(key_run, n_steps))
     return state, steps
 
 
@@ -61,9 +69,10 @@ def episode_metrics(env: Any, policy: str | Policy, n_episodes: int, params: Any
     """A pure function `key -> {metric: [n_episodes]}`, to jit (and vmap over keys)."""
     env = unwrapped(env)
     venv = VecEnv(env, n_episodes)
+    n_steps = episode_steps(env.resolve(params))
 
     def run(key: jax.Array) -> dict[str, jax.Array]:
-        _, (_, valid, reward, info) = play(venv, policy, key, params)
+        _, (_, valid, reward, info) = play(venv, policy, key, params, n_steps)
         length = jnp.sum(valid, axis=0)
         out = {"return": jnp.sum(jnp.where(valid, reward, 0.0), axis=0), "length": length}
         for name, metric in env.metrics.items():
@@ -71,10 +80,8 @@ def episode_metrics(env: Any, policy: str | Policy, n_episodes: int, params: Any
             if metric.reduction in ("sum", "mean"):
                 total = jnp.sum(jnp.where(valid, value, 0.0), axis=0)
                 out[name] = total if metric.reduction == "sum" else total / length
-            elif metric.reduction == "max":
+            else:  # max
                 out[name] = jnp.max(jnp.where(valid, value, -jnp.inf), axis=0)
-            else:  # last valid step
-                out[name] = jnp.take_along_axis(value, (length - 1)[None], axis=0)[0]
         return out
 
     return run

@@ -47,6 +47,8 @@ def make(name: str, auto_reset: bool = True, **overrides: Any) -> Environment | 
     """
     if name not in _REGISTRY:
         raise ValueError(f"unknown environment {name!r}; available: {', '.join(names())}")
+    if not isinstance(auto_reset, bool):
+        raise ValueError(f"auto_reset must be True or False, got {auto_reset!r}")
     cls = _REGISTRY[name]
     config = {f.name for f in dataclasses.fields(cls)} - {"params"}
     paths = _param_paths(cls.params_type)

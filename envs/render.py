@@ -1,6 +1,6 @@
 """Episodes to GIF: roll out one environment, draw each state's `Scene`, save the frames.
 
-    states = envs.rollout(env, key, policy="scripted")
+    states = envs.record_episode(env, key, policy="scripted")
     envs.save_gif(env, states, "cn.gif")
 """
 
@@ -15,19 +15,20 @@ from PIL import Image, ImageDraw
 
 from envs.core.environment import Environment, host_state
 from envs.core.wrappers import VecEnv, unwrapped
-from envs.evaluation import Policy, play
+from envs.evaluation import Policy, episode_steps, play
 
 SIZE = 400
 CAPTION_HEIGHT = 22
 
 
-def rollout(env: Environment, key: jax.Array, policy: str | Policy = "scripted", params: Any = None) -> list:
+def record_episode(env: Environment, key: jax.Array, policy: str | Policy = "scripted", params: Any = None) -> list:
     """The states of one episode of one environment, first to last (host arrays).
 
     `policy` is as in `envs.evaluate`: "scripted", "random", or a function
     `(key, obs [1, N, obs_dim], state) -> actions [1, ...]` (a batch of one)."""
     venv = VecEnv(unwrapped(env), 1)
-    first, (states, running, _, _) = jax.device_get(jax.jit(lambda key: play(venv, policy, key, params))(key))
+    n_steps = episode_steps(venv.resolve(params))
+    first, (states, running, _, _) = jax.device_get(jax.jit(lambda key: play(venv, policy, key, params, n_steps))(key))
     states = host_state(states, 0)
     return [host_state(first, 0)] + [jax.tree.map(operator.itemgetter(t), states) for t in range(int(running[:, 0].sum()))]
 
@@ -35,10 +36,9 @@ def rollout(env: Environment, key: jax.Array, policy: str | Policy = "scripted",
 def render_frames(env: Environment, states: list, params: Any = None) -> list[Image.Image]:
     """One image per state, all with the same camera."""
     env = unwrapped(env)
-    params = env.default_params if params is None else params
+    params = env.resolve(params)
     scenes = [env.scene(state, params) for state in states]
-    extent = max([1.2] + [abs(c.x) + c.radius for s in scenes for c in s.circles if not c.dashed]
-                 + [abs(c.y) + c.radius for s in scenes for c in s.circles if not c.dashed]) * 1.05
+    extent = 1.05 * max([1.2] + [max(abs(c.x), abs(c.y)) + c.radius for scene in scenes for c in scene.circles])
     scale = SIZE / (2 * extent)
 
     def pixel(x, y):

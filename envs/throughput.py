@@ -21,13 +21,18 @@ def rollout_inputs(venv: VecEnv, n_steps: int, seed: int) -> tuple[jax.Array, ja
     return key_reset, jax.random.split(key_steps, n_steps), actions
 
 
-def rollout(venv: VecEnv, params: Any = None) -> Callable:
+def make_rollout(venv: VecEnv, params: Any = None, staggered: bool = False) -> Callable:
     """A jitted `(reset key, step keys, actions) -> (last obs, summed reward)`: a reset, then
     one `lax.scan` step per action. The observation stays in the carry, so it is computed
-    every step, as a policy would need it, rather than optimised away."""
+    every step, as a policy would need it, rather than optimised away. `staggered` starts
+    each environment at a random time of its episode, so that episodes end on different
+    steps: the worst case of the auto-reset, which then resets on most steps."""
 
     def run(key_reset, step_keys, actions):
         obs, state = venv.reset(key_reset, params)
+        if staggered:
+            max_steps = venv.resolve(params).max_steps
+            state = state.replace(time=jax.random.randint(key_reset, state.time.shape, 0, max_steps))
 
         def body(carry, inputs):
             obs, state, total = carry

@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 import envs
-from envs.throughput import best_times, jax_runner, rollout, rollout_inputs
+from envs.throughput import best_times, jax_runner, make_rollout, rollout_inputs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,9 +55,9 @@ def run(config: DemoConfig) -> None:
     for name, env in zip(names, envs_made):
         venv = envs.VecEnv(env, config.n_envs)
         inputs = [rollout_inputs(venv, config.n_steps, seed) for seed in range(4)]
-        rate = config.n_envs * config.n_steps / best_times({name: jax_runner(rollout(venv), inputs)})[name]
+        rate = config.n_envs * config.n_steps / best_times({name: jax_runner(make_rollout(venv), inputs)})[name]
         returns = {p: envs.evaluate(env, key, p, config.n_episodes)["return"] for p in ("scripted", "random")}
-        gif = envs.save_gif(env, envs.rollout(env, key, config.gif_policy), config.out / f"{name}.gif")
+        gif = envs.save_gif(env, envs.record_episode(env, key, config.gif_policy), config.out / f"{name}.gif")
         table.add_row(
             name,
             str(env.n_agents),

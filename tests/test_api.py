@@ -62,17 +62,20 @@ def test_vmap_over_keys_gives_independent_environments(env):
 
 
 def test_vmap_over_params(env):
-    """Params are traced: a batch of two agent sizes changes who collides."""
+    """Params are traced: a batch of two agent sizes changes who collides, and each
+    element of the batch is the step under those params alone."""
     base = env.default_params
-    params = jax.tree.map(lambda *x: jnp.stack(x), base.replace(agent_size=0.15), base.replace(agent_size=1.5))
+    params = jax.tree.map(lambda *x: jnp.stack(x), base, base.replace(agent_size=1.5))
     _, state = env.reset(jax.random.key(3))
     actions = jnp.zeros(env.action_shape, jnp.float32 if env.continuous else jnp.int32)
     step = jax.jit(jax.vmap(env.step, in_axes=(None, None, None, 0)))
-    _, _, _, _, info = step(jax.random.key(4), state, actions, params)
+    obs, _, reward, _, info = step(jax.random.key(4), state, actions, params)
     # With size 1.5 every pair of agents in [-1, 1]^2 overlaps.
-    n_pairs = env.n_agents * (env.n_agents - 1) / 2
-    assert float(info["collisions"][1]) == n_pairs
-    assert float(info["collisions"][0]) <= n_pairs
+    assert float(info["collisions"][1]) == env.n_agents * (env.n_agents - 1) / 2
+    alone_obs, _, alone_reward, _, alone_info = jax.jit(env.step)(jax.random.key(4), state, actions, base)
+    np.testing.assert_allclose(obs[0], alone_obs, atol=1e-6)
+    np.testing.assert_allclose(reward[0], alone_reward, atol=1e-6)
+    assert float(info["collisions"][0]) == float(alone_info["collisions"])
 
 
 def test_vec_env_steps_like_vmapped_single_environments(env):
@@ -91,6 +94,35 @@ def test_vec_env_steps_like_vmapped_single_environments(env):
         np.testing.assert_allclose(a, b, atol=1e-6)
     for name in env.metrics:
         np.testing.assert_allclose(v_info[name], m_info[name], atol=1e-5, err_msg=name)
+
+
+@pytest.mark.parametrize("name", ["po_cn", "sync_cn", "sequential_cn", "swapping_cn"])
+def test_vec_env_follows_vmapped_environments_over_an_episode(name):
+    """100 scripted steps in both layouts: phases, visits and swap targets agree. (Three
+    agents in contact are chaotic: there float reassociation grows, so two agents.)"""
+    raw = unwrapped(envs.make(name))
+    vec = envs.VecEnv(raw, 8)
+    _, soa_state = vec.reset(jax.random.key(12))
+
+    @jax.jit
+    def both(soa_state):
+        def body(carry, _):
+            soa, single = carry
+            _, soa, soa_reward, _, soa_info = vec.step(jax.random.key(0), soa, vec.scripted_actions(soa))
+            actions = jax.vmap(raw.scripted_actions)(single)
+            _, single, reward, _, info = jax.vmap(raw.step)(jax.random.split(jax.random.key(0), 8), single, actions)
+            keys = [k for k in ("phase", "occupied") if k in info]
+            return (soa, single), (soa_reward, reward, [soa_info[k] for k in keys], [info[k] for k in keys])
+
+        return jax.lax.scan(body, (soa_state, batch_first(soa_state)), None, 100)
+
+    (soa, single), (soa_reward, reward, soa_counts, counts) = both(soa_state)
+    for a, b in zip(soa_counts, counts):  # phase (variants) and occupied landmarks, step by step
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(soa_reward, reward, atol=1e-4)
+    for a, b in zip(jax.tree.leaves(batch_first(soa)), jax.tree.leaves(single)):
+        np.testing.assert_allclose(a, b, atol=1e-4)
+    assert int(counts[0].max()) == 2  # the episodes got somewhere: a phase or both landmarks
 
 
 def test_auto_reset_starts_a_new_episode_at_the_time_limit(env):
@@ -124,7 +156,7 @@ def test_continuous_actions(name):
     key = jax.random.key(11)
     _, state = env.reset(key)
     actions = env.sample_actions(key)
-    assert actions.shape == (env.n_agents, 2) and env.n_actions == 2
+    assert actions.shape == (env.n_agents, 2) and env.action_size == 2
     obs, state, reward, _, _ = jax.jit(env.step)(key, state, actions)
     assert obs.shape == (env.n_agents, env.obs_dim) and bool(jnp.all(jnp.isfinite(reward)))
 

@@ -90,3 +90,49 @@ def test_validate_checks_every_entry_of_per_environment_params():
     with pytest.raises(ValueError, match="max_steps"):
         env.validate(params)
     env.validate(env.default_params.replace(max_steps=jnp.array([25, 50])))
+
+
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ({"max_steps": 2.5}, "max_steps must be an integer, got 2.5"),
+        ({"max_steps": True}, "max_steps must be an integer, got True"),
+        ({"max_steps": "100"}, "max_steps must be an integer, got '100'"),
+        ({"agent_size": "0.1"}, "agent_size must be a number, got '0.1'"),
+        ({"dt": None}, "dt must be a number, got None"),
+        ({"vision_radius": 1.5}, "unseen_value \\(-1.0\\) must lie outside the visible range"),
+    ],
+)
+def test_wrongly_typed_values_are_refused(setting, message):
+    with pytest.raises(ValueError, match=message):
+        envs.make("cn", **setting)
+
+
+def test_terminate_on_completion_must_be_a_bool():
+    with pytest.raises(ValueError, match="terminate_on_completion must be True or False, got 1"):
+        envs.make("sequential_cn", terminate_on_completion=1)
+
+
+def test_numpy_integers_are_integers():
+    import numpy as np
+
+    env = envs.make("cn", n_agents=np.int64(3))
+    assert env.n_agents == 3 and type(env.n_agents) is int
+    assert envs.VecEnv(env, np.int64(4)).n_envs == 4
+
+
+def test_auto_reset_must_be_a_bool():
+    with pytest.raises(ValueError, match="auto_reset must be True or False, got 'no'"):
+        envs.make("cn", auto_reset="no")
+
+
+def test_vec_env_refuses_nesting_foreign_states_and_batch_last_methods():
+    vec = envs.VecEnv(envs.make("cn"), 4)
+    with pytest.raises(ValueError, match="already a VecEnv"):
+        envs.VecEnv(vec, 2)
+    _, state = envs.VecEnv(envs.make("cn"), 5).reset(jax.random.key(0))
+    with pytest.raises(ValueError, match=r"VecEnv of 4 environments got a state of \(5,\) ones"):
+        vec.step(jax.random.key(0), state, vec.sample_actions(jax.random.key(1)))
+    with pytest.raises(AttributeError, match="batch-last methods of the environment are at .env"):
+        vec.step_env  # noqa: B018
+    assert vec.obs_dim == 18 and vec.name == "cn"

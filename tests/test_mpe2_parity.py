@@ -4,11 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from mpe2 import simple_spread_v3  # in the dev extra: a missing reference must fail, not skip
 
 import envs
 from envs.navigation import NavigationState
-
-simple_spread_v3 = pytest.importorskip("mpe2.simple_spread_v3")
 
 N_AGENTS, N_STEPS, TOLERANCE = 3, 100, 1e-5
 

@@ -137,13 +137,15 @@ def test_sequential_cn_simultaneous_occupation_is_penalised_and_not_a_visit():
     assert int(info["phase"]) == 0 and not bool(done)
 
 
-def test_sequential_cn_terminates_when_every_landmark_was_visited():
-    env = envs.make("sequential_cn", auto_reset=False)
+@pytest.mark.parametrize("terminate", [False, True])
+def test_sequential_cn_completes_when_every_landmark_was_visited(terminate):
+    env = envs.make("sequential_cn", auto_reset=False, terminate_on_completion=terminate)
     state = placed(env, [[0.5, 0.5], [1.0, 0.0]], LANDMARKS, task=jnp.array([True, False]))
     _, state, reward, done, info = still(env, state)
     np.testing.assert_array_equal(state.task, [True, True])
     np.testing.assert_allclose(reward, 25.0, rtol=1e-5)  # no distance left to cover
-    assert bool(done) and bool(info["terminated"]) and not bool(info["truncated"]) and int(info["phase"]) == 2
+    assert int(info["phase"]) == 2 and not bool(info["truncated"])
+    assert bool(done) == bool(info["terminated"]) == terminate  # by default the episode runs on
 
 
 # --- Swapping CN ----------------------------------------------------------------------------
@@ -159,8 +161,17 @@ def test_swapping_cn_phase_zero_ends_when_both_landmarks_are_held():
     np.testing.assert_allclose(obs[1, -3:], [1.0, 1.0, -0.05], atol=1e-6)
 
 
-def test_swapping_cn_partial_phase_penalised_then_swap_completes():
+def test_swapping_cn_phase_zero_penalises_a_lone_occupation():
     env = envs.make("swapping_cn", auto_reset=False)
+    state = placed(env, [[0.0, 0.0], [1.0, 0.5]], LANDMARKS)
+    _, state, reward, _, info = still(env, state)
+    np.testing.assert_allclose(reward, -1.0 - 0.5, rtol=1e-5)
+    assert int(info["phase"]) == 0
+
+
+@pytest.mark.parametrize("terminate", [False, True])
+def test_swapping_cn_partial_phase_penalised_then_swap_completes(terminate):
+    env = envs.make("swapping_cn", auto_reset=False, terminate_on_completion=terminate)
     swap = SwapState(phase=jnp.array(1), target=jnp.array([0, 1]))
     # Agent 0 has reached its target (landmark 0); agent 1 is 0.5 short of landmark 1.
     state = placed(env, [[0.0, 0.0], [1.0, 0.5]], LANDMARKS, task=swap)
@@ -170,7 +181,10 @@ def test_swapping_cn_partial_phase_penalised_then_swap_completes():
     state = placed(env, [[0.0, 0.0], [1.0, 0.05]], LANDMARKS, task=swap)
     _, state, reward, done, info = still(env, state)
     np.testing.assert_allclose(reward, 25.0 - 0.05, rtol=1e-5)
-    assert int(info["phase"]) == 2 and bool(done) and bool(info["terminated"])
+    assert int(info["phase"]) == 2 and bool(done) == bool(info["terminated"]) == terminate
+    _, state, reward, _, info = still(env, state)  # done: no bonus, no shaping
+    np.testing.assert_allclose(reward, 0.0, atol=1e-6)
+    assert int(info["phase"]) == 2
 
 
 def test_swapping_cn_phase_zero_observation_hides_the_target():
@@ -178,3 +192,45 @@ def test_swapping_cn_phase_zero_observation_hides_the_target():
     state = placed(env, [[0.3, 0.3], [0.6, 0.6]], LANDMARKS)
     obs, *_ = still(env, state)
     np.testing.assert_array_equal(obs[:, -3:], 0.0)
+
+
+def test_po_cn_sees_a_near_agent_and_hides_at_the_radius():
+    env = envs.make("po_cn", vision_radius=0.5, auto_reset=False)
+    # Agent 1 is 0.3 from agent 0 (seen); landmark 1 is exactly 0.5 away (at the radius: unseen).
+    state = placed(env, [[0.0, 0.0], [0.3, 0.0]], [[0.0, 0.2], [0.0, 0.5]])
+    obs, *_ = still(env, state)
+    np.testing.assert_allclose(obs[0, 8:10], [0.3, 0.0], atol=1e-6)
+    np.testing.assert_allclose(obs[1, 8:10], [-0.3, 0.0], atol=1e-6)
+    np.testing.assert_allclose(obs[0, 6:8], [-1.0, -1.0])
+    np.testing.assert_allclose(obs[0, 4:6], [0.0, 0.2], atol=1e-6)
+
+
+def test_sync_cn_sees_within_its_vision_radius():
+    env = envs.make("sync_cn", auto_reset=False)
+    assert env.default_params.vision_radius == 0.6
+    obs, *_ = still(env, placed(env, [[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.2], [1.0, 0.7]]))
+    np.testing.assert_allclose(obs[0, 6:10], -1.0)  # landmark 1 and agent 1 out of sight
+
+
+def test_shaping_and_collision_weights_are_params():
+    env = envs.make("sync_cn", distance_weight=0.0, collision_penalty=3.0, auto_reset=False)
+    state = placed(env, [[0.0, 0.0], [0.1, 0.0]], [[0.0, 0.0], [1.0, 0.0]])
+    _, _, reward, _, _ = still(env, state)
+    np.testing.assert_allclose(reward, -1.0 - 3.0, rtol=1e-5)  # not-sync penalty, one collision at 3
+
+
+@pytest.mark.parametrize("name", ["sync_cn", "sequential_cn", "swapping_cn"])
+def test_variant_landmarks_spawn_two_agent_sizes_apart(name):
+    env = envs.make(name, n_agents=4)
+    _, state = env.reset(jax.random.key(0), batch_shape=(4096,))
+    gaps = [np.linalg.norm(state.landmark_pos[i] - state.landmark_pos[j], axis=0) for i in range(4) for j in range(i)]
+    assert np.min(gaps) >= 0.3
+    assert np.abs(state.landmark_pos).max() <= 1.0
+
+
+def test_cn_landmarks_spawn_as_in_mpe2():
+    """Uniform and independent: close landmarks happen (about 3% of pairs within 0.2)."""
+    env = envs.make("cn", n_agents=2)
+    _, state = env.reset(jax.random.key(0), batch_shape=(4096,))
+    gap = np.linalg.norm(state.landmark_pos[0] - state.landmark_pos[1], axis=0)
+    assert 0.01 < np.mean(gap < 0.2) < 0.06

@@ -27,7 +27,8 @@ def test_scripted_policies_solve_the_coordination_tasks():
     key = jax.random.key(1)
     sync = envs.evaluate(envs.make("sync_cn"), key, "scripted", N_EPISODES)
     assert sync["sync_occupation"].mean() > 50 and sync["not_sync_occupation"].mean() < 5
-    sequential = envs.evaluate(envs.make("sequential_cn"), key, "scripted", N_EPISODES)
+    # Ending the episodes on completion shows how long the tasks took.
+    sequential = envs.evaluate(envs.make("sequential_cn", terminate_on_completion=True), key, "scripted", N_EPISODES)
     assert (sequential["phase"] == 2).mean() > 0.9 and sequential["length"].mean() < 40
-    swapping = envs.evaluate(envs.make("swapping_cn"), key, "scripted", N_EPISODES)
+    swapping = envs.evaluate(envs.make("swapping_cn", terminate_on_completion=True), key, "scripted", N_EPISODES)
     assert (swapping["phase"] == 2).mean() > 0.9 and swapping["length"].mean() < 60

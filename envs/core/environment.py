@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import numbers
 from collections.abc import Mapping
 from typing import Any, ClassVar, Literal
 
@@ -35,7 +36,7 @@ import numpy as np
 
 from envs.core import particles
 
-Reduction = Literal["sum", "mean", "max", "last"]
+Reduction = Literal["sum", "mean", "max"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,13 +104,19 @@ class Environment(abc.ABC):
         return (self.n_agents, 2) if self.continuous else (self.n_agents,)
 
     @property
-    def n_actions(self) -> int:
-        """Discrete actions per agent (5, MPE mapping), or the size of a continuous action (2)."""
+    def action_size(self) -> int:
+        """Width of one agent's action as a learner outputs it: 5 logits for discrete
+        actions (MPE mapping), or the 2 force components of a continuous action."""
         return 2 if self.continuous else particles.N_DISCRETE_ACTIONS
 
+    def resolve(self, params: Any) -> Any:
+        """`params`, or this instance's defaults when None."""
+        return self.default_params if params is None else params
+
     def step(self, key: jax.Array, state: Any, actions: jax.Array, params: Any = None) -> tuple:
-        """Advances the environment(s) one step; done = terminated | time limit reached."""
-        params = self.default_params if params is None else params
+        """Advances the environment(s) one step; done = terminated | time limit reached.
+        Discrete actions outside 0..4 act as the no-op (values are not checked under jit)."""
+        params = self.resolve(params)
         self.check_actions(actions, state.time.shape)
         obs, state, reward, terminated, info = self.step_env(key, state, actions, params)
         truncated = (state.time >= params.max_steps) & ~terminated
@@ -138,6 +145,33 @@ def check(ok: Any, message: str) -> None:
     For concrete values, outside jit."""
     if not np.all(ok):
         raise ValueError(message)
+
+
+def is_integer(value: Any) -> bool:
+    """An integer (Python, numpy or an integer array), not a bool."""
+    if isinstance(value, bool | np.bool_):
+        return False
+    return isinstance(value, numbers.Integral) or (hasattr(value, "dtype") and jnp.issubdtype(value.dtype, jnp.integer))
+
+
+def check_fields(name: str, params: Any) -> None:
+    """Every leaf of a params dataclass is a number (or an array of numbers), integer
+    fields hold integers and bool fields booleans: the type checks before the range checks."""
+    for field in dataclasses.fields(params):
+        value = getattr(params, field.name)
+        if dataclasses.is_dataclass(value):
+            check_fields(name, value)
+            continue
+        kind = type(field.default)
+        dtype = np.dtype(getattr(value, "dtype", object))
+        if kind is bool:
+            ok, allowed = isinstance(value, bool | np.bool_) or dtype == np.bool_, "True or False"
+        elif kind is int:
+            ok, allowed = is_integer(value), "an integer"
+        else:
+            numeric = isinstance(value, numbers.Real) or np.issubdtype(dtype, np.number)
+            ok, allowed = numeric and not isinstance(value, bool), "a number"
+        check(ok, f"{name}: {field.name} must be {allowed}, got {value!r}")
 
 
 def host_state(state: Any, index: int | None = None) -> Any:

@@ -16,8 +16,10 @@ d_min = r_a + r_b and margin k:
 
     penetration = k softplus(-(d - d_min) / k),   F = c penetration delta / d,
 
-+F on a and -F on b. The only deviation from mpe2: d is floored at 1e-12, so two
-particles at exactly the same point feel no force instead of producing NaN.
++F on a and -F on b. Two deviations from mpe2: d is floored at 1e-12, so two
+particles at exactly the same point feel no force instead of producing NaN; and the
+colliding particles of one call share one radius (every MPE task of the thesis has
+equal-sized colliders).
 
 Layout: entities on the leading axis, coordinates on the second, any further axes
 are batch axes: `[E, 2]` for one environment, `[E, 2, B]` for B environments in

@@ -7,8 +7,9 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from envs.core.environment import Environment
+from envs.core.environment import Environment, is_integer
 
 
 def _forward(wrapper: Any, name: str) -> Any:
@@ -41,7 +42,7 @@ class AutoReset:
         return _forward(self, name)
 
     def step(self, key: jax.Array, state: Any, actions: jax.Array, params: Any = None) -> tuple:
-        params = self.env.default_params if params is None else params
+        params = self.env.resolve(params)
         obs, state, reward, done, info = self.env.step(key, state, actions, params)
         info = {**info, "final_obs": obs}
 
@@ -56,6 +57,13 @@ class AutoReset:
         return obs, state, reward, done, info
 
 
+#: What a VecEnv passes through from the environment it wraps.
+_DESCRIPTION = frozenset(
+    {"name", "n_agents", "obs_dim", "action_shape", "action_size", "continuous", "metrics"}
+    | {"default_params", "resolve", "validate"}
+)
+
+
 def _batch_first(x: jax.Array) -> jax.Array:
     return jnp.moveaxis(x, -1, 0)
 
@@ -65,25 +73,36 @@ class VecEnv:
     """`n_envs` environments stepped together, batch axis first on the outside.
 
     Inside, the state is held in structure-of-arrays form (batch axis last, see
-    `envs.core.environment`), which on a 2-core CPU ran 2 to 8 times faster than
+    `envs.core.environment`), which on a 2-core CPU ran several times faster than
     `jax.vmap` over the single-environment step with the batch axis first
-    (benchmarks/results/env_throughput.md). Outputs are moved to batch-first:
+    (benchmarks/results/env_throughput.md, column VecEnv / vmap). Outputs are moved to batch-first:
     `obs [n_envs, N, obs_dim]`, `reward [n_envs, N]`, `done [n_envs]`, info
     leaves `[n_envs, ...]`; actions are taken as `[n_envs, N]` or `[n_envs, N, 2]`.
     Params may be shared (scalar leaves) or per environment (`[n_envs]` leaves).
     The state is opaque: `envs.host_state(state, i)` extracts environment i.
     One key drives all `n_envs` environments, so results differ from `jax.vmap`
-    over split keys, though the dynamics are the same (tested).
+    over split keys, though the dynamics are the same (tested). Nor are the two
+    layouts bitwise equal: XLA may sum in another order, a difference of 1e-7 that
+    chaotic dynamics (three agents in contact) can grow over tens of steps.
+    Of the wrapped environment it exposes the description (`name`, `n_agents`,
+    `obs_dim`, `action_shape`, `action_size`, `continuous`, `metrics`,
+    `default_params`, `resolve`, `validate`); its other methods work on the
+    batch-last layout and stay at `venv.env`.
     """
 
     env: Environment | AutoReset
     n_envs: int
 
     def __post_init__(self):
-        if not isinstance(self.n_envs, int) or isinstance(self.n_envs, bool) or self.n_envs < 1:
+        if isinstance(self.env, VecEnv):
+            raise ValueError("VecEnv: the environment is already a VecEnv; wrap the single environment instead")
+        if not is_integer(self.n_envs) or np.ndim(self.n_envs) != 0 or self.n_envs < 1:
             raise ValueError(f"VecEnv: n_envs must be an integer >= 1, got {self.n_envs!r}")
+        object.__setattr__(self, "n_envs", int(self.n_envs))
 
     def __getattr__(self, name: str) -> Any:
+        if name not in _DESCRIPTION:
+            raise AttributeError(f"VecEnv has no {name!r}; the batch-last methods of the environment are at .env")
         return _forward(self, name)
 
     def reset(self, key: jax.Array, params: Any = None) -> tuple:
@@ -91,6 +110,8 @@ class VecEnv:
         return _batch_first(obs), state
 
     def step(self, key: jax.Array, state: Any, actions: jax.Array, params: Any = None) -> tuple:
+        if tuple(state.time.shape) != (self.n_envs,):
+            raise ValueError(f"{self.env.name}: VecEnv of {self.n_envs} environments got a state of {state.time.shape} ones")
         expected = (self.n_envs,) + self.env.action_shape
         if tuple(actions.shape) != expected:
             raise ValueError(f"{self.env.name}: VecEnv actions must have shape {expected}, got {tuple(actions.shape)}")

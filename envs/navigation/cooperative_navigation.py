@@ -16,13 +16,15 @@ the others. This is `mpe2.simple_spread_v3` step for step (env-notes section 2):
 Partial observability (PO CN, `vision_radius` finite; 0.6 in the thesis author's
 scenario, env-notes section 2): a landmark or another agent at distance >=
 vision_radius is replaced in the observation by `unseen_value` in both coordinates;
-the default -1 cannot be a visible coordinate for radii up to 1, so the policy can
-tell "unseen" from "here". In the reward, a nearest distance >= vision_radius counts
-as `unseen_distance` (1, the author's scenario) instead of its true value.
+the default -1 cannot be a visible coordinate (validation requires |unseen_value| >=
+vision_radius), so the policy can tell "unseen" from "here". In the reward, a nearest
+distance >= vision_radius counts as `unseen_distance` (1, the author's scenario)
+instead of its true value.
 
 Metrics in `info`, per step (the episode reduction is in `NAVIGATION_METRICS`):
 `distance` is the sum over landmarks of the nearest agent's distance (mpe2's
-`min_dists`; "average distance" of tables 3.1 and 3.2 is its mean over the episode);
+`min_dists`; for CN and PO CN the "average distance" of tables 3.1 to 3.3 is its mean
+over the episode);
 `collisions` counts colliding pairs (each pair once; mpe2's benchmark counts it once
 per agent); `occupied` counts landmarks with an agent within `occupy_radius`; a step
 is a `sync_occupation` when every landmark is occupied and a `not_sync_occupation`
@@ -45,10 +47,11 @@ import numpy as np
 from flax import struct
 
 from envs.core import particles
-from envs.core.environment import Circle, Environment, Metric, Scene, check
+from envs.core.environment import Circle, Environment, Metric, Scene, check, check_fields, is_integer
 from envs.navigation import scripted
 
-AGENT_COLOR = (89, 89, 217)
+#: Agents in blues and purples, one colour each (cycled), so that a GIF shows who goes where.
+AGENT_COLORS = ((89, 89, 217), (150, 70, 200), (40, 140, 210), (110, 60, 140), (70, 180, 190), (180, 100, 230))
 LANDMARK_COLOR = (64, 64, 64)
 OCCUPIED_COLOR = (40, 160, 70)
 
@@ -91,7 +94,26 @@ class Geometry(NamedTuple):
     pair_dist: jax.Array  # [P, *B], pairs i < j
     nearest: jax.Array  # [N landmarks, *B]: distance of the nearest agent
     occupied: jax.Array  # [N landmarks, *B] bool
+    n_occupied: jax.Array  # [*B]
     collisions: jax.Array  # [N, *B]: other agents colliding with each agent
+
+
+#: Candidate positions drawn per landmark when landmarks must be spread apart.
+SPREAD_CANDIDATES = 16
+
+
+def spread(candidates: jax.Array, min_distance: jax.Array) -> jax.Array:
+    """Landmarks `[L, 2, *B]` from candidates `[L, K, 2, *B]`: each takes its first candidate
+    at least `min_distance` from the landmarks before it (its last one if none is: with 16
+    candidates, 2 landmarks and a distance of 0.3 that happens with probability ~1e-19;
+    with 6 landmarks, under 1e-6 per landmark)."""
+    chosen = [candidates[0, 0]]
+    for i in range(1, candidates.shape[0]):
+        gaps = jnp.stack([jnp.sqrt(jnp.sum((candidates[i] - p[None]) ** 2, axis=1)) for p in chosen])  # [i, K, *B]
+        far = jnp.all(gaps >= min_distance, axis=0)  # [K, *B]
+        pick = jnp.where(jnp.any(far, axis=0), jnp.argmax(far, axis=0), candidates.shape[1] - 1)
+        chosen.append(jnp.take_along_axis(candidates[i], pick[None, None], axis=0)[0])
+    return jnp.stack(chosen)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,12 +130,14 @@ class CooperativeNavigation(Environment):
     param_defaults: ClassVar[dict] = {}  # where this task's defaults differ from params_type's
     min_agents: ClassVar[int] = 1
     task_obs_dim: ClassVar[int] = 0
+    spread_landmarks: ClassVar[bool] = False  # mpe2's spawn: landmarks may fall on top of each other
 
     def __post_init__(self):
         check(
-            isinstance(self.n_agents, int) and not isinstance(self.n_agents, bool) and self.n_agents >= self.min_agents,
+            is_integer(self.n_agents) and np.ndim(self.n_agents) == 0 and self.n_agents >= self.min_agents,
             f"{self.name}: n_agents must be an integer >= {self.min_agents}, got {self.n_agents!r}",
         )
+        object.__setattr__(self, "n_agents", int(self.n_agents))  # a plain int: it decides shapes
         check(isinstance(self.continuous, bool), f"{self.name}: continuous must be True or False, got {self.continuous!r}")
         self.validate(self.default_params)
 
@@ -132,12 +156,18 @@ class CooperativeNavigation(Environment):
 
     def validate(self, params: NavigationParams) -> None:
         p, name = params, self.name
+        check_fields(name, p)
         check(p.max_steps >= 1, f"{name}: max_steps (episode length) must be >= 1, got {p.max_steps}")
         check(p.agent_size > 0, f"{name}: agent_size must be > 0, got {p.agent_size}")
         check(p.landmark_size > 0, f"{name}: landmark_size must be > 0, got {p.landmark_size}")
         check(p.occupy_radius > 0, f"{name}: occupy_radius must be > 0, got {p.occupy_radius}")
         check(0 <= p.local_ratio <= 1, f"{name}: local_ratio must be in [0, 1], got {p.local_ratio}")
         check(p.vision_radius > 0, f"{name}: vision_radius must be > 0 (inf for full observability), got {p.vision_radius}")
+        check(
+            np.isinf(p.vision_radius) | (np.abs(p.unseen_value) >= p.vision_radius),
+            f"{name}: unseen_value ({p.unseen_value}) must lie outside the visible range (-vision_radius, vision_radius)"
+            f" = ({-p.vision_radius}, {p.vision_radius}), or it could be mistaken for a seen position",
+        )
         physics = p.physics
         check(physics.dt > 0, f"{name}: dt must be > 0, got {physics.dt}")
         check(0 <= physics.damping < 1, f"{name}: damping must be in [0, 1), got {physics.damping}")
@@ -148,15 +178,18 @@ class CooperativeNavigation(Environment):
 
     # --- dynamics -----------------------------------------------------------------------
     def reset(self, key: jax.Array, params: NavigationParams | None = None, batch_shape: tuple[int, ...] = ()) -> tuple:
-        params = self.default_params if params is None else params
+        params = self.resolve(params)
         batch_shape = tuple(batch_shape)
-        # One draw for agents and landmarks: each random call is a loop of its own on the CPU.
-        spawn = jax.random.uniform(key, (self.n_agents + self.n_landmarks, 2) + batch_shape, minval=-1.0, maxval=1.0)
+        # One draw for everything: each random call is a loop of its own on the CPU.
+        candidates = SPREAD_CANDIDATES if self.spread_landmarks else 1
+        shape = (self.n_agents + self.n_landmarks * candidates, 2) + batch_shape
+        spawn = jax.random.uniform(key, shape, minval=-1.0, maxval=1.0)
         agent_pos = spawn[: self.n_agents]
+        landmark_pos = spawn[self.n_agents :].reshape((self.n_landmarks, candidates, 2) + batch_shape)
         state = NavigationState(
             agent_pos=agent_pos,
             agent_vel=jnp.zeros_like(agent_pos),
-            landmark_pos=spawn[self.n_agents :],
+            landmark_pos=spread(landmark_pos, 2.0 * params.agent_size) if self.spread_landmarks else landmark_pos[:, 0],
             time=jnp.zeros(batch_shape, jnp.int32),
         )
         state = state.replace(task=self.reset_task(state))
@@ -178,17 +211,19 @@ class CooperativeNavigation(Environment):
         nearest = jnp.min(landmark_dist, axis=0)
         _, pair_dist = particles.pair_deltas(state.agent_pos)
         colliding = (pair_dist < 2.0 * params.agent_size).astype(nearest.dtype)
+        occupied = nearest < params.occupy_radius
         return Geometry(
             landmark_dist=landmark_dist,
             pair_dist=pair_dist,
             nearest=nearest,
-            occupied=nearest < params.occupy_radius,
+            occupied=occupied,
+            n_occupied=jnp.sum(occupied, axis=0),
             collisions=particles.per_entity(colliding, self.n_agents),
         )
 
     def navigation_info(self, before: NavigationState, after: NavigationState, geom: Geometry) -> dict:
         step = after.agent_pos - before.agent_pos
-        n_occupied = jnp.sum(geom.occupied, axis=0)
+        n_occupied = geom.n_occupied
         return {
             "distance": jnp.sum(geom.nearest, axis=0),
             "collisions": jnp.sum(geom.collisions, axis=0) / 2,
@@ -235,24 +270,30 @@ class CooperativeNavigation(Environment):
 
     def scripted_actions(self, state: NavigationState, params: NavigationParams | None = None) -> jax.Array:
         """Reference policy: each agent (in index order) heads for the nearest free landmark."""
-        params = self.default_params if params is None else params
+        params = self.resolve(params)
         geom = self.geometry(state, params)
         target = scripted.gather_points(state.landmark_pos, scripted.greedy_assignment(geom.landmark_dist))
         return scripted.steer(state.agent_pos, state.agent_vel, target, params.physics, self.continuous)
 
     # --- rendering ----------------------------------------------------------------------
     def scene(self, state: NavigationState, params: NavigationParams | None = None) -> Scene:
-        params = self.default_params if params is None else params
+        params = self.resolve(params)
         agents, landmarks = np.asarray(state.agent_pos), np.asarray(state.landmark_pos)
         occupied = np.asarray(self.geometry(state, params).occupied)
-        circles = [Circle(*agent, float(params.agent_size), AGENT_COLOR) for agent in agents]
+        colors = [AGENT_COLORS[i % len(AGENT_COLORS)] for i in range(self.n_agents)]
+        circles = [Circle(*agent, float(params.agent_size), color) for agent, color in zip(agents, colors)]
         if np.isfinite(params.vision_radius):
-            circles += [Circle(*agent, float(params.vision_radius), AGENT_COLOR, dashed=True) for agent in agents]
+            circles += [Circle(*agent, float(params.vision_radius), color, dashed=True) for agent, color in zip(agents, colors)]
         circles += [  # drawn last: an occupied landmark lies under an agent
             Circle(*landmark, float(params.landmark_size), OCCUPIED_COLOR if held else LANDMARK_COLOR)
             for landmark, held in zip(landmarks, occupied)
         ]
+        circles += self.task_circles(state, params, colors)
         return Scene(tuple(circles), f"t = {int(state.time)}" + self.task_caption(state, params))
+
+    def task_circles(self, state: NavigationState, params: NavigationParams, colors: list) -> list[Circle]:
+        """Extra marks of the variants (swap targets)."""
+        return []
 
     def task_caption(self, state: NavigationState, params: NavigationParams) -> str:
         return ""

@@ -81,3 +81,16 @@ def steer(pos: jax.Array, vel: jax.Array, target: jax.Array, physics: particles.
     rest = pos3 + vel2 * dt * keep / physics.damping
     cost = sum(jnp.sum((p - target) ** 2, axis=2) for p in (pos2, pos3, rest))  # [25, N, *B]
     return jnp.asarray(_SEQUENCES[:, 0])[jnp.argmin(cost, axis=0)]
+
+
+def assigned_landmarks(landmark_pos: jax.Array, landmark_dist: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Greedy landmark of each agent `[N, *B]`, its position `[N, 2, *B]` and distance `[N, *B]`."""
+    assignment = greedy_assignment(landmark_dist)
+    return assignment, gather_points(landmark_pos, assignment), gather_dist(landmark_dist, assignment)
+
+
+def together(landmark: jax.Array, dist: jax.Array, approach: jax.Array) -> jax.Array:
+    """Way points `[N, 2, *B]` for arriving at the same time: wait at the stage point along
+    `approach` until every agent is within reach of its landmark, then all go in."""
+    ready = jnp.all(dist < STAGE_RADIUS + 0.05, axis=0)
+    return jnp.where(ready, landmark, stage_point(landmark, approach))
