@@ -18,10 +18,17 @@ $(BENCH_VENV)/.installed: pyproject.toml
 	$(BENCH_VENV)/bin/python -m pip install --quiet -e '.[bench]'
 	touch $@
 
-.PHONY: install train test bench
+.PHONY: install train demo test bench
 install: $(VENV)/.installed
 
+# The main job: MADDPG on Cooperative Navigation with 3 agents, a few minutes on 2 cores
+# (about 1M transitions; the thesis trains for 6M), then the evaluation table.
 train: $(VENV)/.installed
+	$(VENV)/bin/marljax train --env cn --n-agents 3 --algo maddpg --actor-hidden 64 64 --critic-hidden 64 64 \
+		--total-steps 1025600 --eval-every 100000 --name make_train --overwrite
+
+# Every environment: throughput, scripted and random returns, a GIF of an episode.
+demo: $(VENV)/.installed
 	$(VENV)/bin/python -m marljax.demo
 
 test: $(VENV)/.installed
@@ -29,3 +36,4 @@ test: $(VENV)/.installed
 
 bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python benchmarks/env_throughput.py
+	$(BENCH_VENV)/bin/python benchmarks/train_throughput.py

@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
-import platform
 import subprocess
 import sys
 from collections.abc import Callable
@@ -39,6 +38,9 @@ import numpy as np
 
 import envs
 from envs.throughput import best_times, jax_runner, make_rollout, rollout_inputs
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import machine, quote_in_readme, versions, write_results  # noqa: E402
 
 N_AGENTS, EPISODE = 3, 25
 DEFAULT_OUT = Path(__file__).parent / "results" / "env_throughput.md"
@@ -130,28 +132,6 @@ def peer_seconds(name: str, batch: int, n_steps: int, repeats: int) -> float:
     return float(subprocess.run(command, capture_output=True, text=True, check=True).stdout.split()[-1])
 
 
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, JAX on {jax.devices()[0].platform}"
-
-
-def versions() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    found = []
-    for package in ("jax", "jaxlib", "jaxmarl", "vmas", "torch", "mpe2"):
-        try:
-            found.append(f"{package} {version(package)}")
-        except PackageNotFoundError:
-            pass
-    return ", ".join(found)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 8192])
@@ -205,21 +185,9 @@ def main() -> None:
         "",
         *markdown_table(rows, FULL_COLUMNS),
     ]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_results(args.out, lines)
     if args.out == DEFAULT_OUT:
-        quote_in_readme(rows)
-
-
-def quote_in_readme(rows: list) -> None:
-    """Rewrites the table between the README's env-throughput markers from this run."""
-    readme = Path(__file__).parent.parent / "README.md"
-    start, end = "<!-- env-throughput -->\n", "<!-- /env-throughput -->"
-    text = readme.read_text()
-    if start in text and end in text:
-        head, rest = text.split(start, 1)
-        readme.write_text(head + start + "\n".join(markdown_table(rows, README_COLUMNS)) + "\n" + end + rest.split(end, 1)[1])
+        quote_in_readme("env-throughput", markdown_table(rows, README_COLUMNS))
 
 
 def _fastest_peer(rates: dict) -> float:

@@ -45,6 +45,7 @@ class Metric:
 
     reduction: Reduction
     description: str
+    label: str  # its row in a results table
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +70,7 @@ class Environment(abc.ABC):
 
     name: ClassVar[str]
     metrics: ClassVar[Mapping[str, Metric]]
+    table_metrics: ClassVar[tuple[str, ...]]  # the rows of the thesis's results tables, after the reward
     n_agents: int
     continuous: bool
 

@@ -56,12 +56,12 @@ LANDMARK_COLOR = (64, 64, 64)
 OCCUPIED_COLOR = (40, 160, 70)
 
 NAVIGATION_METRICS = {
-    "distance": Metric("mean", "sum over landmarks of the nearest agent's distance"),
-    "collisions": Metric("sum", "colliding pairs of agents"),
-    "occupied": Metric("mean", "landmarks with an agent within occupy_radius"),
-    "sync_occupation": Metric("sum", "steps with every landmark occupied"),
-    "not_sync_occupation": Metric("sum", "steps with some but not all landmarks occupied"),
-    "distance_travelled": Metric("sum", "path length of all agents"),
+    "distance": Metric("mean", "sum over landmarks of the nearest agent's distance", "Average distance"),
+    "collisions": Metric("sum", "colliding pairs of agents", "# collisions"),
+    "occupied": Metric("mean", "landmarks with an agent within occupy_radius", "Occupied landmarks"),
+    "sync_occupation": Metric("sum", "steps with every landmark occupied", "# sync occup."),
+    "not_sync_occupation": Metric("sum", "steps with some but not all landmarks occupied", "# not sync occup."),
+    "distance_travelled": Metric("sum", "path length of all agents", "Distance travelled"),
 }
 
 
@@ -126,6 +126,7 @@ class CooperativeNavigation(Environment):
 
     name: ClassVar[str] = "cn"
     metrics: ClassVar = NAVIGATION_METRICS
+    table_metrics: ClassVar[tuple[str, ...]] = ("distance", "collisions")  # table 3.1
     params_type: ClassVar[type] = NavigationParams
     param_defaults: ClassVar[dict] = {}  # where this task's defaults differ from params_type's
     min_agents: ClassVar[int] = 1

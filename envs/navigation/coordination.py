@@ -73,7 +73,7 @@ from envs.navigation.cooperative_navigation import (
     NavigationState,
 )
 
-PHASE_METRIC = {"phase": Metric("max", "phase index reached")}
+PHASE_METRIC = {"phase": Metric("max", "phase index reached", "Phase reached")}
 
 
 @struct.dataclass
@@ -97,6 +97,8 @@ class _Coordination(CooperativeNavigation):
     n_agents: int = 2
     min_agents: ClassVar[int] = 2
     metrics: ClassVar = {**NAVIGATION_METRICS, **PHASE_METRIC}
+    # Table 3.1's "average distance" of Sequential and Swapping CN is a path length.
+    table_metrics: ClassVar[tuple[str, ...]] = ("distance_travelled",)
     spread_landmarks: ClassVar[bool] = True
 
     def validate(self, params: CoordinationParams) -> None:
@@ -128,6 +130,7 @@ class SyncCN(_Coordination):
     params: SyncParams | None = None
     name: ClassVar[str] = "sync_cn"
     params_type: ClassVar[type] = SyncParams
+    table_metrics: ClassVar[tuple[str, ...]] = ("sync_occupation", "not_sync_occupation")
     param_defaults: ClassVar[dict] = {"vision_radius": 0.6}
 
     def task_step(self, before, after, geom, params):

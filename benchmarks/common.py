@@ -1,0 +1,49 @@
+"""What both benchmarks share: the machine's description, and writing the results."""
+
+from __future__ import annotations
+
+import os
+import platform
+from pathlib import Path
+
+import jax
+
+README = Path(__file__).parent.parent / "README.md"
+
+
+def machine() -> str:
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, JAX on {jax.devices()[0].platform}"
+
+
+def versions() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = []
+    for package in ("jax", "jaxlib", "flax", "optax", "flashbax", "jaxmarl", "vmas", "torch", "benchmarl", "torchrl", "mpe2"):
+        try:
+            found.append(f"{package} {version(package)}")
+        except PackageNotFoundError:
+            pass
+    return ", ".join(found)
+
+
+def write_results(path: Path, lines: list[str]) -> None:
+    """The results file, and the same lines on the terminal."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def quote_in_readme(marker: str, block: list[str]) -> None:
+    """Rewrites what stands between README.md's `<!-- marker -->` and `<!-- /marker -->`."""
+    start, end = f"<!-- {marker} -->\n", f"<!-- /{marker} -->"
+    text = README.read_text()
+    if start in text and end in text:
+        head, rest = text.split(start, 1)
+        README.write_text(head + start + "\n".join(block) + "\n" + end + rest.split(end, 1)[1])

@@ -1,0 +1,139 @@
+"""The command line: `marljax train`, `marljax eval RUN_DIR`, `marljax list`.
+
+    marljax train --env cn --algo maddpg --seeds 5 --total-steps 2000000
+    marljax eval runs/cn_maddpg
+    marljax list
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Annotated
+
+import jax
+import tyro
+from absl import logging as absl_logging
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+import envs
+from marljax import algorithms, report
+from marljax.checkpoint import Checkpointer
+from marljax.config import TrainConfig
+from marljax.run import TrainingDiverged, load_config, run
+from marljax.sweep import seed_keys
+from marljax.train import make_trainer
+
+console = Console()
+
+
+@dataclasses.dataclass(frozen=True)
+class Train:
+    """Train a learner (a vmapped seed sweep), writing runs/<name>/: config, metrics log,
+    checkpoints, learning curves and the evaluation table. Run again to resume."""
+
+    config: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes]
+    name: str | None = None
+    """Run folder name under runs_dir (default: <env>_<algo>)."""
+    runs_dir: Path = Path("runs")
+    """Where run folders go."""
+    overwrite: bool = False
+    """Start afresh, deleting an existing run folder of this name."""
+    distributed: bool = False
+    """Call jax.distributed.initialize() first, to spread the seeds over several hosts."""
+
+    def __call__(self) -> None:
+        if self.distributed:
+            jax.distributed.initialize()
+        config = self.config
+        run_dir = self.runs_dir / (self.name or f"{config.env}_{config.algo}")
+        devices = len(jax.devices())
+        console.print(f"[bold]{config.algo}[/] on [bold]{config.env}[/], {config.seeds} seed(s), {devices} device(s): {run_dir}")
+        columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"), TimeRemainingColumn())
+        with Progress(*columns, console=console) as progress:
+            task = progress.add_task("training", total=None, status="compiling")
+            start = [time.perf_counter(), 0]
+
+            def on_period(done: int, total: int, metrics: dict) -> None:
+                if start[1] == 0:  # the first period includes compilation
+                    start[:] = [time.perf_counter(), done]
+                    rate = "..."
+                else:
+                    steps = (done - start[1]) * config.eval_every * config.seeds
+                    rate = f"{steps / (time.perf_counter() - start[0]):,.0f}"
+                reward = f"reward {metrics['eval_return'].mean():.2f} (eval), {metrics['train_return'].mean():.2f} (train)"
+                status = f"{rate} steps/s  {reward}"
+                progress.update(task, total=total, completed=done, status=status)
+
+            run(config, run_dir, overwrite=self.overwrite, on_period=on_period)
+        console.print((run_dir / "eval.md").read_text())
+        console.print(f"curves: {run_dir / 'curves.png'}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Eval:
+    """Evaluate a run's latest checkpoint: the thesis metrics over many episodes, per seed."""
+
+    run_dir: tyro.conf.Positional[Path]
+    """A run folder written by `marljax train`."""
+    episodes: int | None = None
+    """Episodes per seed (default: the run's final_eval_episodes)."""
+
+    def __call__(self) -> None:
+        if not (self.run_dir / "config.json").exists():
+            raise ValueError(f"{self.run_dir} is not a run folder (no config.json)")
+        config = load_config(self.run_dir)
+        if self.episodes is not None:
+            config = dataclasses.replace(config, final_eval_episodes=self.episodes)
+        trainer = make_trainer(config)
+        keys = seed_keys(config.seed, config.seeds)
+        like = jax.jit(jax.vmap(trainer.init))(keys)
+        checkpointer = Checkpointer(self.run_dir / "checkpoints")
+        state, step = checkpointer.restore(like)
+        checkpointer.close()
+        n = config.final_eval_episodes
+        evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s.actor, k, n)))
+        per_episode = evaluate(state, jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys))
+        summary = report.summarise(trainer.env, jax.device_get(per_episode))
+        seeds = list(range(config.seed, config.seed + config.seeds))
+        report.write_evaluation(self.run_dir, trainer.env, config.algo, summary, n, seeds)
+        console.print(f"checkpoint after {step} of {trainer.derived.n_periods} evaluation periods")
+        console.print(report.table(trainer.env, config.algo, summary))
+
+
+@dataclasses.dataclass(frozen=True)
+class List:
+    """List the environments and the algorithms."""
+
+    def __call__(self) -> None:
+        table = Table(title="environments")
+        for column in ("name", "agents", "obs", "actions", "metrics"):
+            table.add_column(column)
+        for name in envs.names():
+            env = envs.make(name)
+            table.add_row(name, str(env.n_agents), str(env.obs_dim), "5 discrete or 2-D continuous", ", ".join(env.metrics))
+        console.print(table)
+        table = Table(title="algorithms")
+        table.add_column("name")
+        table.add_column("what")
+        for algorithm in algorithms.ALGORITHMS.values():
+            table.add_row(algorithm.name, algorithm.summary)
+        console.print(table)
+
+
+def main(args: list[str] | None = None) -> None:
+    absl_logging.set_verbosity(absl_logging.ERROR)  # orbax's notes on asynchronous saves
+    command = tyro.extras.subcommand_cli_from_dict({"train": Train, "eval": Eval, "list": List}, args=args)
+    try:
+        command()
+    except ValueError as error:  # bad input: said before anything compiles
+        raise SystemExit(f"error: {error}") from None
+    except TrainingDiverged as error:
+        raise SystemExit(f"error: {error}") from None
+
+
+if __name__ == "__main__":
+    main()

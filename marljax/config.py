@@ -1,0 +1,158 @@
+"""The training configuration: one frozen dataclass, checked before anything compiles.
+
+Defaults follow the thesis (sections 3.4.2 and 4.3.2): Adam with learning rates 1e-3
+(critic) and 1e-4 (policy), discount 0.95, a replay buffer of 10^6 transitions,
+batches of 1,024, one update round every 100 collected samples, soft target updates
+with tau 0.01, gradient norms clipped at 0.5, Ornstein-Uhlenbeck noise (theta 0.15,
+sigma 0.3) for continuous actions and Gumbel-Softmax for discrete ones, and the
+chapter 3 MADDPG networks: actors of two hidden layers (512, 256), critics of three
+(1024, 512, 256). The thesis schedule is 60,000 episodes of 100 steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+import envs
+from envs.core.environment import is_integer
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A training run of one off-policy actor-critic learner (one seed; `seeds` for a sweep)."""
+
+    env: str = "cn"
+    """Environment name (`marljax list` shows them)."""
+    algo: str = "maddpg"
+    """Algorithm name (`marljax list` shows them)."""
+    n_agents: int | None = None
+    """Number of agents; None keeps the environment's default."""
+    episode_length: int | None = None
+    """Steps per episode; None keeps the environment's default (100 for chapter 3)."""
+    continuous: bool = False
+    """Continuous 2-D force actions instead of the 5 discrete MPE actions."""
+
+    seed: int = 0
+    """Seed of the first run; a sweep uses seed, seed + 1, ..."""
+    seeds: int = 1
+    """Number of seeds, trained together as one vmapped program."""
+    total_steps: int = 6_000_000
+    """Environment transitions collected in all (60,000 episodes of 100 steps)."""
+    n_envs: int = 10
+    """Environments stepped in parallel while collecting."""
+    learning_starts: int = 25_600
+    """Transitions collected before the first update round (openai/maddpg: batch x 25)."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity, in transitions."""
+    batch_size: int = 1024
+    """Transitions per sampled minibatch."""
+    update_every: int = 100
+    """Transitions collected between update rounds."""
+
+    lr_actor: float = 1e-4
+    """Adam learning rate of the policies."""
+    lr_critic: float = 1e-3
+    """Adam learning rate of the critics."""
+    gamma: float = 0.95
+    """Discount factor."""
+    tau: float = 0.01
+    """Soft target update rate."""
+    grad_clip: float = 0.5
+    """Global gradient norm clip, per agent's network."""
+    actor_reg: float = 1e-3
+    """Weight of the squared actor pre-activations in the policy loss (openai/maddpg)."""
+
+    actor_hidden: tuple[int, ...] = (512, 256)
+    """Hidden layer sizes of each actor."""
+    critic_hidden: tuple[int, ...] = (1024, 512, 256)
+    """Hidden layer sizes of each critic."""
+    share_params: bool = False
+    """One set of actor and critic parameters for all agents (with a one-hot agent id input)."""
+
+    gumbel_temperature: float = 1.0
+    """Temperature of the Gumbel-Softmax relaxation (discrete actions)."""
+    straight_through: bool = False
+    """Straight-through Gumbel-Softmax: hard one-hot forward, relaxed gradient."""
+    noise: Literal["ou", "gaussian"] = "ou"
+    """Exploration noise of continuous actions."""
+    ou_theta: float = 0.15
+    """Ornstein-Uhlenbeck mean reversion."""
+    ou_sigma: float = 0.3
+    """Ornstein-Uhlenbeck scale."""
+    gaussian_sigma: float = 0.1
+    """Standard deviation of Gaussian exploration noise."""
+
+    eval_every: int = 60_000
+    """Transitions between greedy evaluations during training (the learning curve's points)."""
+    eval_episodes: int = 100
+    """Episodes per evaluation during training."""
+    final_eval_episodes: int = 1000
+    """Episodes of the evaluation after training (the thesis tables)."""
+
+    def env_overrides(self) -> dict:
+        """The overrides this config passes to `envs.make`."""
+        overrides = {"continuous": self.continuous}
+        if self.n_agents is not None:
+            overrides["n_agents"] = self.n_agents
+        if self.episode_length is not None:
+            overrides["max_steps"] = self.episode_length
+        return overrides
+
+    def make_env(self) -> envs.Environment:
+        return envs.make(self.env, **self.env_overrides())
+
+
+@dataclasses.dataclass(frozen=True)
+class Derived:
+    """Sizes that follow from a config (`derive`)."""
+
+    steps_per_update: int  # vectorised env steps between update rounds
+    warmup_steps: int  # vectorised env steps before the first update
+    updates_per_period: int  # update rounds between evaluations
+    n_periods: int  # evaluations during training
+    total_steps: int  # transitions collected in all, as run
+
+
+def _integer(name: str, value, minimum: int) -> None:
+    if not is_integer(value) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _multiple(name: str, value: int, of_name: str, of: int) -> None:
+    if value % of:
+        raise ValueError(f"{name} ({value}) must be a multiple of {of_name} ({of})")
+
+
+def derive(config: TrainConfig) -> Derived:
+    """Checks the schedule and returns its sizes: collection in rounds of `update_every`
+    transitions, a warm-up of `learning_starts`, then evaluations every `eval_every`."""
+    for name in ("total_steps", "n_envs", "learning_starts", "buffer_size", "batch_size", "update_every"):
+        _integer(name, getattr(config, name), 1)
+    for name in ("eval_every", "eval_episodes", "final_eval_episodes", "seeds"):
+        _integer(name, getattr(config, name), 1)
+    _integer("seed", config.seed, 0)
+    _multiple("update_every", config.update_every, "n_envs", config.n_envs)
+    _multiple("learning_starts", config.learning_starts, "update_every", config.update_every)
+    _multiple("eval_every", config.eval_every, "update_every", config.update_every)
+    if config.batch_size > config.buffer_size:
+        raise ValueError(f"batch_size ({config.batch_size}) must not exceed buffer_size ({config.buffer_size})")
+    if config.batch_size > config.learning_starts:
+        raise ValueError(
+            f"learning_starts ({config.learning_starts}) must be at least batch_size ({config.batch_size}),"
+            " so that the first minibatch can be drawn"
+        )
+    training = config.total_steps - config.learning_starts
+    if training < config.eval_every:
+        raise ValueError(
+            f"total_steps ({config.total_steps}) must exceed learning_starts ({config.learning_starts}) by at least"
+            f" eval_every ({config.eval_every})"
+        )
+    _multiple("total_steps - learning_starts", training, "eval_every", config.eval_every)
+    return Derived(
+        steps_per_update=config.update_every // config.n_envs,
+        warmup_steps=config.learning_starts // config.n_envs,
+        updates_per_period=config.eval_every // config.update_every,
+        n_periods=training // config.eval_every,
+        total_steps=config.total_steps,
+    )

@@ -1,0 +1,322 @@
+"""The off-policy actor-critic learner: a whole training run as one pure function.
+
+    train = make_train(config)             # key -> (TrainState, metrics)
+    state, metrics = jax.jit(train)(key)
+    states, metrics = jax.jit(jax.vmap(train))(jax.random.split(key, 5))   # a seed sweep
+
+A run is the thesis's loop (section 3.4.2, Algorithm 1 without the memory): B
+parallel environments collect `update_every` transitions into the replay buffer,
+then one update round trains every agent's critic (eq. 3.10) and actor (eq. 3.9) on a
+minibatch and moves the targets by `tau`; every `eval_every` transitions the greedy
+policy plays `eval_episodes` episodes. Collection, replay, updates and evaluation are
+one XLA program. `make_trainer` exposes the pieces: `init` (reset and the warm-up
+collection of `learning_starts` transitions), and `advance(state, periods)`, which the
+CLI calls chunk by chunk for its progress bar and checkpoints; the final state is the
+same either way (tested).
+
+Decisions where the thesis is silent:
+- One minibatch per round serves every agent (Algorithm 1 samples one per agent;
+  openai/maddpg draws one index set for all agents, as here).
+- Each agent's critic is updated first, then its actor against the updated critic,
+  then the targets (openai/maddpg's order).
+- The TD target bootstraps through a time limit and not through a terminal state:
+  the buffer stores the true next observation (`info["final_obs"]`) and
+  `terminated`, not `done`.
+- The policy loss adds `actor_reg` times the mean squared actor output (openai/maddpg's
+  1e-3), which keeps Gumbel logits from drifting.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import flashbax as fbx
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+import envs
+from marljax import algorithms, losses
+from marljax.actions import ActionHead
+from marljax.config import Derived, TrainConfig, derive
+
+
+@struct.dataclass
+class HyperParams:
+    """The traced hyper-parameters: vmap over them to sweep (e.g. learning rates)."""
+
+    lr_actor: float
+    lr_critic: float
+    gamma: float
+    tau: float
+    actor_reg: float
+
+    @classmethod
+    def from_config(cls, config: TrainConfig) -> HyperParams:
+        return cls(config.lr_actor, config.lr_critic, config.gamma, config.tau, config.actor_reg)
+
+
+@struct.dataclass
+class Transition:
+    obs: jax.Array  # [N, obs_dim]
+    action: jax.Array  # [N, A]: one-hot (discrete) or force (continuous) as executed
+    reward: jax.Array  # [N]
+    next_obs: jax.Array  # [N, obs_dim]: before any reset
+    terminated: jax.Array  # []: no bootstrapping through it
+
+
+@struct.dataclass
+class TrainState:
+    actor: Any
+    critic: Any
+    target_actor: Any
+    target_critic: Any
+    actor_opt: Any
+    critic_opt: Any
+    buffer: Any
+    env_state: Any
+    obs: jax.Array  # [B, N, obs_dim]
+    noise: jax.Array  # [B, N, A]: Ornstein-Uhlenbeck state (zeros when unused)
+    episode_return: jax.Array  # [B]: running return (agents' mean reward) of each environment
+    key: jax.Array
+    hparams: HyperParams
+    steps: jax.Array  # transitions collected
+    updates: jax.Array  # update rounds done
+
+
+@dataclasses.dataclass(frozen=True)
+class Trainer:
+    """A config's learner as bound pure functions (the optax / flashbax shape)."""
+
+    config: TrainConfig
+    derived: Derived
+    env: Any
+    venv: envs.VecEnv
+    networks: algorithms.ActorCritic
+    head: ActionHead
+    buffer: Any  # the flashbax buffer's functions
+    init: Callable[[jax.Array, HyperParams | None], TrainState]
+    advance: Callable[[TrainState, int], tuple[TrainState, dict]]
+    update: Callable[[TrainState], tuple[TrainState, dict]]
+    evaluate: Callable[[Any, jax.Array, int], dict]
+
+    greedy_policy: Callable[[Any], Callable]
+
+    def train(self, key: jax.Array, hparams: HyperParams | None = None) -> tuple[TrainState, dict]:
+        """The whole run: init, then every evaluation period."""
+        return self.advance(self.init(key, hparams), self.derived.n_periods)
+
+
+def validate(config: TrainConfig) -> tuple[Any, algorithms.Algorithm, Derived]:
+    """Every check that can fail before compilation: (environment, algorithm, sizes)."""
+    if not isinstance(config, TrainConfig):
+        raise ValueError(f"expected a TrainConfig, got {type(config).__name__}")
+    algorithm = algorithms.get(config.algo)
+    env = config.make_env()  # unknown names and bad environment values fail here
+    kind = "continuous" if env.continuous else "discrete"
+    if kind not in algorithm.action_kinds:
+        raise ValueError(f"{config.algo} supports {' and '.join(algorithm.action_kinds)} actions only; {config.env} is {kind}")
+    if config.noise not in ("ou", "gaussian"):
+        raise ValueError(f"noise must be 'ou' or 'gaussian', got {config.noise!r}")
+    for name in ("lr_actor", "lr_critic", "tau", "gumbel_temperature"):
+        value = getattr(config, name)
+        if not value > 0:
+            raise ValueError(f"{name} must be > 0, got {value}")
+    for name, low, high in (("gamma", 0.0, 1.0), ("tau", 0.0, 1.0)):
+        value = getattr(config, name)
+        if not low <= value <= high:
+            raise ValueError(f"{name} must be in [{low}, {high}], got {value}")
+    for name in ("grad_clip", "actor_reg", "ou_theta", "ou_sigma", "gaussian_sigma"):
+        value = getattr(config, name)
+        if not value >= 0:
+            raise ValueError(f"{name} must be >= 0, got {value}")
+    for name in ("actor_hidden", "critic_hidden"):
+        sizes = getattr(config, name)
+        if not sizes or any(not isinstance(s, int) or s < 1 for s in sizes):
+            raise ValueError(f"{name} must be a non-empty tuple of positive layer sizes, got {sizes!r}")
+    return env, algorithm, derive(config)
+
+
+def _optimizer(learning_rate: jax.Array, clip: float) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(clip), optax.adam(learning_rate))
+
+
+def _polyak(target: Any, online: Any, tau: jax.Array) -> Any:
+    return jax.tree.map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
+
+
+def make_trainer(config: TrainConfig) -> Trainer:
+    env, algorithm, derived = validate(config)
+    venv = envs.VecEnv(env, config.n_envs)
+    n, action_size = env.n_agents, env.action_size
+    networks = algorithm.networks(n, env.obs_dim, action_size, config)
+    head = ActionHead.from_config(config, action_size)
+    per_agent = not config.share_params  # independent params: one optimizer per agent
+    buffer = fbx.make_item_buffer(
+        max_length=config.buffer_size, min_length=config.batch_size, sample_batch_size=config.batch_size, add_batches=True
+    )
+
+    def optimize(grads, opt_state, params, learning_rate):
+        optimizer = _optimizer(learning_rate, config.grad_clip)
+        update = jax.vmap(optimizer.update) if per_agent else optimizer.update
+        updates, opt_state = update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state
+
+    def opt_init(params):
+        optimizer = _optimizer(0.0, config.grad_clip)  # the state does not depend on the rate
+        return jax.vmap(optimizer.init)(params) if per_agent else optimizer.init(params)
+
+    # --- collection -----------------------------------------------------------------------
+    def collect(state: TrainState, n_steps: int) -> tuple[TrainState, dict]:
+        def step(state, _):
+            key, key_act, key_env = jax.random.split(state.key, 3)
+            out = networks.policy(state.actor, state.obs)
+            action, noise = head.explore(key_act, out, state.noise)
+            obs, env_state, reward, done, info = venv.step(key_env, state.env_state, head.to_env(action))
+            transition = Transition(state.obs, action, reward, info["final_obs"], info["terminated"])
+            episode_return = state.episode_return + jnp.mean(reward, axis=-1)
+            state = state.replace(
+                buffer=buffer.add(state.buffer, transition),
+                env_state=env_state,
+                obs=obs,
+                noise=jnp.where(done[:, None, None], 0.0, noise),
+                episode_return=jnp.where(done, 0.0, episode_return),
+                key=key,
+                steps=state.steps + config.n_envs,
+            )
+            return state, (jnp.sum(done), jnp.sum(jnp.where(done, episode_return, 0.0)))
+
+        state, (ended, returns) = jax.lax.scan(step, state, None, n_steps)
+        return state, {"episodes": jnp.sum(ended), "return_sum": jnp.sum(returns)}
+
+    # --- one update round -----------------------------------------------------------------
+    def update(state: TrainState) -> tuple[TrainState, dict]:
+        key, key_sample, key_target, key_policy = jax.random.split(state.key, 4)
+        hp = state.hparams
+        batch = buffer.sample(state.buffer, key_sample).experience
+
+        # Critics first (eq. 3.10), against the target networks' next actions.
+        next_actions = head.relaxed(key_target, networks.policy(state.target_actor, batch.next_obs))
+        next_q = networks.q(state.target_critic, batch.next_obs, losses.same_joint_action(next_actions))
+        target = losses.td_target(batch.reward, batch.terminated, next_q, hp.gamma)
+
+        def critic_loss(params):
+            q = networks.q(params, batch.obs, losses.same_joint_action(batch.action))
+            per_agent = losses.critic_loss(q, target)
+            return jnp.sum(per_agent), (per_agent, jnp.mean(q))
+
+        (_, (critic_losses, q_mean)), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
+        critic, critic_opt = optimize(grads, state.critic_opt, state.critic, hp.lr_critic)
+
+        # Then actors (eq. 3.9), through the updated critics.
+        def actor_loss(params):
+            out = networks.policy(params, batch.obs)
+            joint = losses.own_action_replaced(batch.action, head.relaxed(key_policy, out))
+            per_agent = losses.actor_loss(networks.q(critic, batch.obs, joint), out, hp.actor_reg)
+            return jnp.sum(per_agent), per_agent
+
+        (_, actor_losses), grads = jax.value_and_grad(actor_loss, has_aux=True)(state.actor)
+        actor, actor_opt = optimize(grads, state.actor_opt, state.actor, hp.lr_actor)
+
+        state = state.replace(
+            actor=actor,
+            critic=critic,
+            actor_opt=actor_opt,
+            critic_opt=critic_opt,
+            target_actor=_polyak(state.target_actor, actor, hp.tau),
+            target_critic=_polyak(state.target_critic, critic, hp.tau),
+            key=key,
+            updates=state.updates + 1,
+        )
+        return state, {"critic_loss": jnp.mean(critic_losses), "actor_loss": jnp.mean(actor_losses), "q": q_mean}
+
+    def iteration(state: TrainState, _) -> tuple[TrainState, dict]:
+        state, collected = collect(state, derived.steps_per_update)
+        state, losses = update(state)
+        return state, {**collected, **losses}
+
+    # --- evaluation -------------------------------------------------------------------------
+    def greedy_policy(actor_params: Any) -> Callable:
+        """The learned deterministic policy, in `envs.evaluate`'s layout."""
+        return lambda key, obs, env_state: head.to_env(head.greedy(networks.policy(actor_params, obs)))
+
+    def evaluate(actor_params: Any, key: jax.Array, n_episodes: int) -> dict:
+        """Per-episode metrics of the greedy policy over `n_episodes` episodes."""
+        return envs.episode_metrics(env, greedy_policy(actor_params), n_episodes)(key)
+
+    def period(state: TrainState, _) -> tuple[TrainState, dict]:
+        state, rounds = jax.lax.scan(iteration, state, None, derived.updates_per_period)
+        key, key_eval = jax.random.split(state.key)
+        evaluation = evaluate(state.actor, key_eval, config.eval_episodes)
+        finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves((state.actor, state.critic))]))
+        metrics = {
+            "steps": state.steps,
+            "episodes": jnp.sum(rounds["episodes"]),
+            "train_return": jnp.sum(rounds["return_sum"]) / jnp.maximum(jnp.sum(rounds["episodes"]), 1),
+            "critic_loss": jnp.mean(rounds["critic_loss"]),
+            "actor_loss": jnp.mean(rounds["actor_loss"]),
+            "q": jnp.mean(rounds["q"]),
+            "eval_return": jnp.mean(evaluation["return"]),
+            "finite": finite & jnp.all(jnp.isfinite(rounds["critic_loss"])) & jnp.all(jnp.isfinite(rounds["actor_loss"])),
+        }
+        return state.replace(key=key), metrics
+
+    def advance(state: TrainState, n_periods: int) -> tuple[TrainState, dict]:
+        """`n_periods` evaluation periods (static): metrics stacked over them."""
+        return jax.lax.scan(period, state, None, n_periods)
+
+    # --- the start ----------------------------------------------------------------------------
+    def init(key: jax.Array, hparams: HyperParams | None = None) -> TrainState:
+        hparams = HyperParams.from_config(config) if hparams is None else hparams
+        key, key_net, key_env = jax.random.split(key, 3)
+        actor, critic = networks.init(key_net)
+        obs, env_state = venv.reset(key_env)
+        example = Transition(
+            obs=obs[0],
+            action=jnp.zeros((n, action_size)),
+            reward=jnp.zeros((n,)),
+            next_obs=obs[0],
+            terminated=jnp.zeros((), bool),
+        )
+        state = TrainState(
+            actor=actor,
+            critic=critic,
+            target_actor=actor,
+            target_critic=critic,
+            actor_opt=opt_init(actor),
+            critic_opt=opt_init(critic),
+            buffer=buffer.init(example),
+            env_state=env_state,
+            obs=obs,
+            noise=jnp.zeros((config.n_envs, n, action_size)),
+            episode_return=jnp.zeros((config.n_envs,)),
+            key=key,
+            hparams=hparams,
+            steps=jnp.zeros((), jnp.int32),
+            updates=jnp.zeros((), jnp.int32),
+        )
+        state, _ = collect(state, derived.warmup_steps)
+        return state
+
+    return Trainer(
+        config=config,
+        derived=derived,
+        env=env,
+        venv=venv,
+        networks=networks,
+        head=head,
+        buffer=buffer,
+        init=init,
+        advance=advance,
+        update=update,
+        evaluate=evaluate,
+        greedy_policy=greedy_policy,
+    )
+
+
+def make_train(config: TrainConfig) -> Callable[..., tuple[TrainState, dict]]:
+    """`train(key, hparams=None) -> (final TrainState, metrics per evaluation period)`, pure."""
+    return make_trainer(config).train

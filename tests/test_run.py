@@ -1,0 +1,131 @@
+"""Runs on disk: outputs, resume after a stop or a SIGKILL, refusals, divergence, the CLI."""
+
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from marljax import cli
+from marljax.checkpoint import Checkpointer
+from marljax.run import TrainingDiverged, run
+
+
+def final_actor(run_dir: Path, like):
+    checkpointer = Checkpointer(run_dir / "checkpoints")
+    state, step = checkpointer.restore(like)
+    checkpointer.close()
+    return step, [np.asarray(x) for x in jax.tree.leaves(state.actor)]
+
+
+@pytest.fixture(scope="module")
+def finished(tiny, tmp_path_factory):
+    """One uninterrupted two-seed run: the reference of the resume tests."""
+    config = dataclasses.replace(tiny, seeds=2)
+    return config, run(config, tmp_path_factory.mktemp("runs") / "whole")
+
+
+def test_a_run_writes_its_folder(finished):
+    config, result = finished
+    names = {p.name for p in result.run_dir.iterdir()}
+    assert {"config.json", "metrics.jsonl", "checkpoints", "curves.png", "eval.json", "eval.md"} <= names
+    lines = (result.run_dir / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 2 and len(json.loads(lines[0])["eval_return"]) == 2  # two periods, two seeds
+    record = json.loads((result.run_dir / "eval.json").read_text())
+    assert record["seeds"] == [0, 1] and record["episodes_per_seed"] == config.final_eval_episodes
+    assert set(record["metrics"]) >= {"return", "distance", "collisions"}
+    table = (result.run_dir / "eval.md").read_text()
+    assert "| cn | Reward |" in table and "Average distance" in table and "# collisions" in table
+    assert (result.run_dir / "curves.png").stat().st_size > 10_000
+
+
+def test_a_stopped_run_resumes_to_the_same_end(finished, tmp_path):
+    config, whole = finished
+    part = run(config, tmp_path / "part", stop_after=1)
+    assert len(part.history) == 1 and not part.summary
+    resumed = run(config, tmp_path / "part")
+    assert len(resumed.history) == 2
+    for a, b in zip(jax.tree.leaves(resumed.state.actor), jax.tree.leaves(whole.state.actor)):
+        np.testing.assert_array_equal(a, b)
+    assert resumed.summary == whole.summary
+
+
+def test_a_killed_run_resumes_to_the_same_end(finished, tmp_path):
+    """SIGKILL the CLI once a checkpoint is written, then run the same command again."""
+    config, whole = finished
+    config = dataclasses.replace(config, total_steps=1_000 + 2_000 * 6)  # six periods, for a window to kill in
+    reference = run(config, tmp_path / "reference")
+    flags = [
+        "--env", "cn", "--n-agents", "2", "--seeds", "2", "--total-steps", str(config.total_steps),
+        "--learning-starts", "1000", "--eval-every", "2000", "--buffer-size", "5000", "--batch-size", "128",
+        "--actor-hidden", "16", "--critic-hidden", "16", "--eval-episodes", "8", "--final-eval-episodes", "16",
+        "--runs-dir", str(tmp_path), "--name", "killed",
+    ]  # fmt: skip
+    command = [sys.executable, "-m", "marljax.cli", "train", *flags]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    checkpoints = tmp_path / "killed" / "checkpoints"
+    deadline = time.time() + 300
+    while not (checkpoints / "2").is_dir() and process.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    latest = Checkpointer(checkpoints).latest_step()
+    assert latest is not None and latest < 6, "the kill should land mid-run"
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    step, actor = final_actor(tmp_path / "killed", reference.state)
+    assert step == 6
+    for a, b in zip(actor, jax.tree.leaves(reference.state.actor)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_resuming_with_another_config_is_refused(finished, tmp_path):
+    config, whole = finished
+    shutil.copytree(whole.run_dir, tmp_path / "copy")
+    with pytest.raises(ValueError, match="holds a run with another config \\(differs in: lr_actor\\)"):
+        run(dataclasses.replace(config, lr_actor=3e-4), tmp_path / "copy")
+
+
+def test_a_damaged_checkpoint_is_refused_clearly(finished, tmp_path):
+    config, whole = finished
+    shutil.copytree(whole.run_dir, tmp_path / "damaged")
+    for path in (tmp_path / "damaged" / "checkpoints" / "2").rglob("*"):
+        if path.is_file() and path.stat().st_size > 0:
+            path.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="cannot read the checkpoint"):
+        run(config, tmp_path / "damaged")
+
+
+def test_divergence_stops_the_run_and_saves_nothing_bad(tiny, tmp_path):
+    config = dataclasses.replace(tiny, lr_critic=1e30, lr_actor=1e30)
+    with pytest.raises(TrainingDiverged, match=r"NaN or inf .* evaluation period 1 of 2 .* seeds \[0\]"):
+        run(config, tmp_path / "nan")
+    assert Checkpointer(tmp_path / "nan" / "checkpoints").latest_step() is None
+
+
+def test_cli_list_and_errors(capsys, tmp_path):
+    cli.main(["list"])
+    out = capsys.readouterr().out
+    assert "sync_cn" in out and "maddpg" in out and "ma_maddpg" in out
+    with pytest.raises(SystemExit, match="unknown algorithm 'qmix'; available: ddpg, maddpg, ma_maddpg"):
+        cli.main(["train", "--algo", "qmix", "--runs-dir", str(tmp_path)])
+    with pytest.raises(SystemExit, match="batch_size \\(2000000\\) must not exceed buffer_size"):
+        cli.main(["train", "--batch-size", "2000000", "--runs-dir", str(tmp_path)])
+    with pytest.raises(SystemExit, match="is not a run folder"):
+        cli.main(["eval", str(tmp_path)])
+
+
+def test_cli_eval_rewrites_the_table(finished, capsys, tmp_path):
+    config, whole = finished
+    shutil.copytree(whole.run_dir, tmp_path / "copy")
+    cli.main(["eval", str(tmp_path / "copy"), "--episodes", "8"])
+    out = capsys.readouterr().out
+    assert "checkpoint after 2 of 2" in out and "Reward" in out
+    assert json.loads((tmp_path / "copy" / "eval.json").read_text())["episodes_per_seed"] == 8

@@ -1,0 +1,157 @@
+"""The learner: seeds, chunking, retracing, traced hyper-parameters, replay contents, bad configs."""
+
+import dataclasses
+import functools
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from marljax import algorithms
+from marljax.config import TrainConfig
+from marljax.train import HyperParams, make_trainer
+
+
+@pytest.fixture(scope="module")
+def trainer(tiny):
+    return make_trainer(tiny)
+
+
+@pytest.fixture(scope="module")
+def train(trainer):
+    return jax.jit(trainer.train)
+
+
+def plain(tree):
+    """Typed keys as their data, so that every leaf compares with numpy."""
+    is_key = lambda x: jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)  # noqa: E731
+    return jax.tree.map(lambda x: jax.random.key_data(x) if is_key(x) else x, tree)
+
+
+def leaves_equal(a, b) -> bool:
+    a, b = jax.tree.leaves(plain(a)), jax.tree.leaves(plain(b))
+    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def actor_leaves(state):
+    return jax.tree.leaves(state.actor)
+
+
+def test_same_seed_same_parameters_other_seed_others(train):
+    first, _ = train(jax.random.key(0))
+    again, _ = train(jax.random.key(0))
+    other, _ = train(jax.random.key(1))
+    assert leaves_equal(first.actor, again.actor) and leaves_equal(first.critic, again.critic)
+    assert not leaves_equal(first.actor, other.actor)
+
+
+def test_vmapped_seeds_differ_and_repeat(trainer):
+    keys = jax.vmap(jax.random.key)(jnp.array([0, 1, 0]))
+    states, metrics = jax.jit(jax.vmap(trainer.train))(keys)
+    actor = [np.asarray(x) for x in actor_leaves(states)]
+    assert all(np.array_equal(x[0], x[2]) for x in actor)  # the same seed twice
+    assert not all(np.array_equal(x[0], x[1]) for x in actor)  # a key is never overwritten
+    assert metrics["eval_return"].shape == (3, trainer.derived.n_periods)
+
+
+def test_chunked_run_ends_with_the_state_of_one_scan(trainer, train):
+    whole, _ = train(jax.random.key(2))
+    advance = jax.jit(functools.partial(trainer.advance, n_periods=1))
+    state = jax.jit(trainer.init)(jax.random.key(2))
+    for _ in range(trainer.derived.n_periods):
+        state, _ = advance(state)
+    assert leaves_equal(state, whole)
+
+
+def test_update_traces_once(trainer):
+    update = jax.jit(chex.assert_max_traces(trainer.update, n=1))
+    state = jax.jit(trainer.init)(jax.random.key(3))
+    state, metrics = update(state)
+    state, metrics = update(state)
+    assert int(state.updates) == 2 and np.isfinite(float(metrics["critic_loss"]))
+
+
+def test_learning_rate_is_a_traced_sweep(tiny, trainer):
+    base = HyperParams.from_config(tiny)
+    rates = jnp.array([1e-4, 1e-2])
+    hparams = jax.tree.map(lambda x: jnp.full((2,), x), base).replace(lr_actor=rates)
+    states, _ = jax.jit(jax.vmap(trainer.train, in_axes=(None, 0)))(jax.random.key(4), hparams)
+    np.testing.assert_allclose(states.hparams.lr_actor, rates)
+    initial = jax.jit(trainer.init)(jax.random.key(4))
+    pairs = zip(actor_leaves(states), actor_leaves(initial))
+    moved = np.array([np.abs(x - y[None]).reshape(2, -1).max(axis=1) for x, y in pairs])
+    assert moved[:, 1].max() > 10 * moved[:, 0].max()  # the larger rate moved the actors further
+
+
+def test_replay_keeps_the_last_observation_of_an_episode(tiny):
+    """With 5-step episodes, the transition that ends one stores its true last observation
+    (not the next episode's first) and is not terminal."""
+    config = dataclasses.replace(tiny, episode_length=5)
+    state = jax.jit(make_trainer(config).init)(jax.random.key(5))
+    data = jax.tree.map(lambda x: np.asarray(x[0, : config.learning_starts]), state.buffer.experience)
+    n_envs = config.n_envs
+    per_env = jax.tree.map(lambda x: x.reshape((-1, n_envs) + x.shape[1:]), data)  # [time, env, ...]
+    ends = np.arange(per_env.obs.shape[0]) % 5 == 4
+    following = per_env.obs[1:]
+    same = np.all(np.isclose(per_env.next_obs[:-1], following), axis=(-1, -2))  # [time - 1, env]
+    assert same[~ends[:-1]].all() and not same[ends[:-1]].any()
+    assert not per_env.terminated.any()
+
+
+def test_continuous_actions_and_ou_noise(tiny):
+    config = dataclasses.replace(tiny, continuous=True, total_steps=3_000)
+    state, metrics = jax.jit(make_trainer(config).train)(jax.random.key(6))
+    actions = np.asarray(state.buffer.experience.action[0, :1000])
+    assert actions.shape[-1] == 2 and np.abs(actions).max() <= 1.0 and actions.std() > 0.1
+    assert np.isfinite(metrics["eval_return"]).all()
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"env": "spread"}, "unknown environment 'spread'; available: cn, po_cn"),
+        ({"algo": "qmix"}, "unknown algorithm 'qmix'; available: ddpg, maddpg, ma_maddpg"),
+        ({"batch_size": 6_000}, r"batch_size \(6000\) must not exceed buffer_size \(5000\)"),
+        ({"lr_actor": 0.0}, "lr_actor must be > 0, got 0.0"),
+        ({"lr_critic": -1e-3}, "lr_critic must be > 0"),
+        ({"episode_length": 0}, r"max_steps \(episode length\) must be >= 1, got 0"),
+        ({"n_agents": 0}, "n_agents must be an integer >= 1"),
+        ({"update_every": 105}, r"update_every \(105\) must be a multiple of n_envs \(10\)"),
+        ({"learning_starts": 100, "batch_size": 128}, r"learning_starts \(100\) must be at least batch_size \(128\)"),
+        ({"total_steps": 2_000}, "total_steps .* must exceed learning_starts"),
+        ({"total_steps": 4_000}, r"total_steps - learning_starts \(3000\) must be a multiple of eval_every \(2000\)"),
+        ({"gamma": 1.5}, r"gamma must be in \[0.0, 1.0\]"),
+        ({"tau": 0.0}, "tau must be > 0"),
+        ({"actor_hidden": ()}, "actor_hidden must be a non-empty tuple"),
+        ({"critic_hidden": (64, 0)}, "critic_hidden must be a non-empty tuple of positive layer sizes"),
+        ({"noise": "pink"}, "noise must be 'ou' or 'gaussian'"),
+        ({"seeds": 0}, "seeds must be an integer >= 1, got 0"),
+    ],
+)
+def test_bad_configs_fail_before_compiling(tiny, change, message):
+    with pytest.raises(ValueError, match=message):
+        make_trainer(dataclasses.replace(tiny, **change))
+
+
+def test_an_algorithm_refuses_an_action_type_it_lacks(tiny, monkeypatch):
+    continuous_only = algorithms.Algorithm("cont_only", "for the test", False, True, action_kinds=("continuous",))
+    monkeypatch.setitem(algorithms.ALGORITHMS, "cont_only", continuous_only)
+    with pytest.raises(ValueError, match="cont_only supports continuous actions only; cn is discrete"):
+        make_trainer(dataclasses.replace(tiny, algo="cont_only"))
+
+
+def test_every_algorithm_trains(tiny):
+    for name in ("ddpg", "ma_maddpg"):
+        config = dataclasses.replace(tiny, algo=name, total_steps=3_000, share_params=name == "ddpg")
+        _, metrics = jax.jit(make_trainer(config).train)(jax.random.key(7))
+        assert np.isfinite(metrics["critic_loss"]).all(), name
+
+
+def test_the_config_defaults_are_the_thesis_settings():
+    config = TrainConfig()
+    assert (config.lr_critic, config.lr_actor, config.gamma, config.tau) == (1e-3, 1e-4, 0.95, 0.01)
+    assert (config.buffer_size, config.batch_size, config.update_every, config.grad_clip) == (10**6, 1024, 100, 0.5)
+    assert (config.ou_theta, config.ou_sigma) == (0.15, 0.3)
+    assert config.total_steps == 60_000 * 100
