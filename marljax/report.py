@@ -57,7 +57,8 @@ def plot_curves(
     the highest seed. `episodes` `[periods]`, `returns` `[seeds, periods]`."""
     figure, axes = plt.subplots(figsize=(6, 4))
     mean = returns.mean(axis=0)
-    axes.plot(episodes, mean, label=f"greedy evaluation (mean of {returns.shape[0]} seeds)")
+    seeds = returns.shape[0]
+    axes.plot(episodes, mean, label="greedy evaluation" + (f" (mean of {seeds} seeds, band: min to max)" if seeds > 1 else ""))
     axes.fill_between(episodes, returns.min(axis=0), returns.max(axis=0), alpha=0.25)
     if train_returns is not None:
         axes.plot(episodes, train_returns.mean(axis=0), linestyle="--", label="training episodes (exploring)")

@@ -5,6 +5,7 @@
     runs/<name>/checkpoints/      the whole train state after each period (orbax)
     runs/<name>/curves.png        reward against training episodes, mean and band over seeds
     runs/<name>/eval.json, eval.md  the final evaluation, in the layout of table 3.1
+    runs/<name>/episode.gif       an episode of the first seed's greedy policy
 
 Seeds run as one vmapped program, their axis sharded over the devices. Each chunk is
 one evaluation period, jitted once with the state donated; after each the metrics are
@@ -27,6 +28,7 @@ from typing import Any
 import jax
 import numpy as np
 
+import envs
 from marljax import report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
@@ -141,6 +143,9 @@ def run(
         summary = report.summarise(trainer.env, per_episode)
         report.write_evaluation(run_dir, trainer.env, config.algo, summary, config.final_eval_episodes, seeds)
         _plot(run_dir, config, history)
+        first_seed = jax.tree.map(lambda x: x[0], state.actor)
+        episode = envs.record_episode(trainer.env, jax.random.key(config.seed), trainer.greedy_policy(first_seed))
+        envs.save_gif(trainer.env, episode, run_dir / "episode.gif")
     return RunResult(run_dir, state, history, summary)
 
 
@@ -157,7 +162,7 @@ def _read_history(run_dir: Path, done: int) -> list[dict]:
 
 
 def _plot(run_dir: Path, config: TrainConfig, history: list[dict]) -> None:
-    episodes = np.cumsum([np.mean(record["episodes"]) for record in history])
+    episodes = np.array([np.mean(record["episodes"]) for record in history])
     returns = np.array([record["eval_return"] for record in history]).T  # [seeds, periods]
     train_returns = np.array([record["train_return"] for record in history]).T
     title = f"{config.algo} on {config.env} ({config.seeds} seed{'s' if config.seeds > 1 else ''})"

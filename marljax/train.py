@@ -84,6 +84,7 @@ class TrainState:
     key: jax.Array
     hparams: HyperParams
     steps: jax.Array  # transitions collected
+    episodes: jax.Array  # episodes finished
     updates: jax.Array  # update rounds done
 
 
@@ -186,11 +187,13 @@ def make_trainer(config: TrainConfig) -> Trainer:
                 episode_return=jnp.where(done, 0.0, episode_return),
                 key=key,
                 steps=state.steps + config.n_envs,
+                episodes=state.episodes + jnp.sum(done),
             )
-            return state, (jnp.sum(done), jnp.sum(jnp.where(done, episode_return, 0.0)))
+            return state, jnp.sum(jnp.where(done, episode_return, 0.0))
 
-        state, (ended, returns) = jax.lax.scan(step, state, None, n_steps)
-        return state, {"episodes": jnp.sum(ended), "return_sum": jnp.sum(returns)}
+        episodes = state.episodes
+        state, returns = jax.lax.scan(step, state, None, n_steps)
+        return state, {"episodes": state.episodes - episodes, "return_sum": jnp.sum(returns)}
 
     # --- one update round -----------------------------------------------------------------
     def update(state: TrainState) -> tuple[TrainState, dict]:
@@ -254,7 +257,7 @@ def make_trainer(config: TrainConfig) -> Trainer:
         finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves((state.actor, state.critic))]))
         metrics = {
             "steps": state.steps,
-            "episodes": jnp.sum(rounds["episodes"]),
+            "episodes": state.episodes,  # finished since the start, warm-up included
             "train_return": jnp.sum(rounds["return_sum"]) / jnp.maximum(jnp.sum(rounds["episodes"]), 1),
             "critic_loss": jnp.mean(rounds["critic_loss"]),
             "actor_loss": jnp.mean(rounds["actor_loss"]),
@@ -296,6 +299,7 @@ def make_trainer(config: TrainConfig) -> Trainer:
             key=key,
             hparams=hparams,
             steps=jnp.zeros((), jnp.int32),
+            episodes=jnp.zeros((), jnp.int32),
             updates=jnp.zeros((), jnp.int32),
         )
         state, _ = collect(state, derived.warmup_steps)

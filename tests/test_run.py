@@ -36,7 +36,7 @@ def finished(tiny, tmp_path_factory):
 def test_a_run_writes_its_folder(finished):
     config, result = finished
     names = {p.name for p in result.run_dir.iterdir()}
-    assert {"config.json", "metrics.jsonl", "checkpoints", "curves.png", "eval.json", "eval.md"} <= names
+    assert {"config.json", "metrics.jsonl", "checkpoints", "curves.png", "eval.json", "eval.md", "episode.gif"} <= names
     lines = (result.run_dir / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 2 and len(json.loads(lines[0])["eval_return"]) == 2  # two periods, two seeds
     record = json.loads((result.run_dir / "eval.json").read_text())

@@ -100,8 +100,9 @@ def test_replay_keeps_the_last_observation_of_an_episode(tiny):
     assert not per_env.terminated.any()
 
 
-def test_continuous_actions_and_ou_noise(tiny):
-    config = dataclasses.replace(tiny, continuous=True, total_steps=3_000)
+@pytest.mark.parametrize("noise", ["ou", "gaussian"])
+def test_continuous_actions_and_their_noise(tiny, noise):
+    config = dataclasses.replace(tiny, continuous=True, total_steps=3_000, noise=noise)
     state, metrics = jax.jit(make_trainer(config).train)(jax.random.key(6))
     actions = np.asarray(state.buffer.experience.action[0, :1000])
     assert actions.shape[-1] == 2 and np.abs(actions).max() <= 1.0 and actions.std() > 0.1
