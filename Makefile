@@ -25,7 +25,7 @@ install: $(VENV)/.installed
 # (about 1M transitions; the thesis trains for 6M), then the evaluation table.
 train: $(VENV)/.installed
 	$(VENV)/bin/marljax train --env cn --n-agents 3 --algo maddpg --actor-hidden 64 64 --critic-hidden 64 64 \
-		--total-steps 1025600 --eval-every 100000 --name make_train --overwrite
+		--total-steps 1025600 --learning-starts 25600 --eval-every 100000 --name make_train --overwrite
 
 # Every environment: throughput, scripted and random returns, a GIF of an episode.
 demo: $(VENV)/.installed
@@ -37,3 +37,4 @@ test: $(VENV)/.installed
 bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python benchmarks/env_throughput.py
 	$(BENCH_VENV)/bin/python benchmarks/train_throughput.py
+	$(BENCH_VENV)/bin/python benchmarks/memory_cost.py

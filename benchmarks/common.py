@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+import time
 from pathlib import Path
 
 import jax
@@ -31,6 +32,17 @@ def versions() -> str:
         except PackageNotFoundError:
             pass
     return ", ".join(found)
+
+
+def best_time(fn, *args, repeats: int = 50) -> float:
+    """The best wall time of `repeats` calls of `fn(*args)`, after a first call that compiles."""
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - start)
+    return min(times)
 
 
 def write_results(path: Path, lines: list[str]) -> None:

@@ -38,7 +38,7 @@ from marljax.config import TrainConfig
 from marljax.train import make_trainer
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import machine, quote_in_readme, versions, write_results  # noqa: E402
+from common import best_time, machine, quote_in_readme, versions, write_results  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).parent / "results" / "train_throughput.md"
 WARMUP = 1_100  # the first multiple of 100 above the batch size
@@ -91,18 +91,7 @@ def sampling_share(cfg: TrainConfig) -> tuple[float, float]:
         return new.replace(buffer=(), env_state=()), metrics
 
     key = jax.random.key(1)
-    jax.block_until_ready(sample(state, key))
-    jax.block_until_ready(update(state))
-
-    def best(fn, *args, repeats=50):
-        times = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            jax.block_until_ready(fn(*args))
-            times.append(time.perf_counter() - start)
-        return min(times)
-
-    return best(sample, state, key), best(update, state)
+    return best_time(sample, state, key), best_time(update, state)
 
 
 def benchmarl_fps(hidden: int, frames: int) -> float:

@@ -12,7 +12,7 @@ thesis is silent.
 from envs.core.environment import Environment, Metric, Scene, host_state
 from envs.core.particles import PhysicsParams
 from envs.core.wrappers import AutoReset, VecEnv
-from envs.evaluation import episode_metrics, evaluate
+from envs.evaluation import RecurrentPolicy, episode_metrics, evaluate
 from envs.registry import make, names
 from envs.render import record_episode, render_frames, save_gif
 
@@ -21,6 +21,7 @@ __all__ = [
     "Environment",
     "Metric",
     "PhysicsParams",
+    "RecurrentPolicy",
     "Scene",
     "VecEnv",
     "episode_metrics",

@@ -8,9 +8,10 @@ from typing import Any
 from envs.core.environment import Environment
 from envs.core.wrappers import AutoReset
 from envs.navigation import CooperativeNavigation, PartiallyObservableCN, SequentialCN, SwappingCN, SyncCN
+from envs.waterworld import Waterworld
 
 _REGISTRY: dict[str, type[Environment]] = {
-    cls.name: cls for cls in (CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN)
+    cls.name: cls for cls in (CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN, Waterworld)
 }
 
 

@@ -33,9 +33,9 @@ class ActionHead:
     gaussian_sigma: float = 0.1
 
     @classmethod
-    def from_config(cls, config, size: int) -> ActionHead:
+    def from_config(cls, config, size: int, continuous: bool) -> ActionHead:
         return cls(
-            continuous=config.continuous,
+            continuous=continuous,
             size=size,
             temperature=config.gumbel_temperature,
             straight_through=config.straight_through,

@@ -1,8 +1,8 @@
 """The command line: `marljax train`, `marljax eval RUN_DIR`, `marljax list`.
 
-    marljax train --env cn --algo maddpg --seeds 5 --total-steps 2000000
-    marljax eval runs/cn_maddpg
-    marljax list
+marljax train --env cn --algo maddpg --seeds 5 --total-steps 2000000
+marljax eval runs/cn_maddpg
+marljax list
 """
 
 from __future__ import annotations
@@ -81,6 +81,9 @@ class Eval:
     """A run folder written by `marljax train`."""
     episodes: int | None = None
     """Episodes per seed (default: the run's final_eval_episodes)."""
+    message_noise: float = 0.0
+    """Standard deviation of Gaussian noise added to the agents' messages (MD-MADDPG's memory,
+    section 3.6.2); the results go to eval_message_noise_<std>.{json,md}."""
 
     def __call__(self) -> None:
         if not (self.run_dir / "config.json").exists():
@@ -89,17 +92,19 @@ class Eval:
         if self.episodes is not None:
             config = dataclasses.replace(config, final_eval_episodes=self.episodes)
         trainer = make_trainer(config)
+        trainer.greedy_policy(None, self.message_noise)  # refuses noise where there are no messages
         keys = seed_keys(config.seed, config.seeds)
         like = jax.jit(jax.vmap(trainer.init))(keys)
         checkpointer = Checkpointer(self.run_dir / "checkpoints")
         state, step = checkpointer.restore(like)
         checkpointer.close()
         n = config.final_eval_episodes
-        evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s.actor, k, n)))
+        evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s.actor, k, n, self.message_noise)))
         per_episode = evaluate(state, jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys))
         summary = report.summarise(trainer.env, jax.device_get(per_episode))
         seeds = list(range(config.seed, config.seed + config.seeds))
-        report.write_evaluation(self.run_dir, trainer.env, config.algo, summary, n, seeds)
+        name = f"eval_message_noise_{self.message_noise:g}" if self.message_noise else "eval"
+        report.write_evaluation(self.run_dir, trainer.env, config.algo, summary, n, seeds, name)
         console.print(f"checkpoint after {step} of {trainer.derived.n_periods} evaluation periods")
         console.print(report.table(trainer.env, config.algo, summary))
 
@@ -114,7 +119,9 @@ class List:
             table.add_column(column)
         for name in envs.names():
             env = envs.make(name)
-            table.add_row(name, str(env.n_agents), str(env.obs_dim), "5 discrete or 2-D continuous", ", ".join(env.metrics))
+            kinds = {"discrete": "5 discrete", "continuous": "2-D continuous"}
+            actions = " or ".join(kinds[kind] for kind in env.action_kinds)
+            table.add_row(name, str(env.n_agents), str(env.obs_dim), actions, ", ".join(env.metrics))
         console.print(table)
         table = Table(title="algorithms")
         table.add_column("name")

@@ -5,8 +5,9 @@ Defaults follow the thesis (sections 3.4.2 and 4.3.2): Adam with learning rates 
 batches of 1,024, one update round every 100 collected samples, soft target updates
 with tau 0.01, gradient norms clipped at 0.5, Ornstein-Uhlenbeck noise (theta 0.15,
 sigma 0.3) for continuous actions and Gumbel-Softmax for discrete ones, and the
-chapter 3 MADDPG networks: actors of two hidden layers (512, 256), critics of three
-(1024, 512, 256). The thesis schedule is 60,000 episodes of 100 steps.
+chapter 3 networks: MADDPG actors of two hidden layers (512, 256), critics of three
+(1024, 512, 256), and MD-MADDPG's encoder of one layer (512), action selector of one
+(256) and M = H = E = 200. The thesis schedule is 60,000 episodes of 100 steps.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ class TrainConfig:
     """Number of agents; None keeps the environment's default."""
     episode_length: int | None = None
     """Steps per episode; None keeps the environment's default (100 for chapter 3)."""
-    continuous: bool = False
-    """Continuous 2-D force actions instead of the 5 discrete MPE actions."""
+    continuous: bool | None = None
+    """Continuous 2-D force actions instead of the 5 discrete MPE actions; None keeps the
+    environment's default (discrete, except Waterworld: continuous only)."""
 
     seed: int = 0
     """Seed of the first run; a sweep uses seed, seed + 1, ..."""
@@ -41,8 +43,8 @@ class TrainConfig:
     """Environment transitions collected in all (60,000 episodes of 100 steps)."""
     n_envs: int = 10
     """Environments stepped in parallel while collecting."""
-    learning_starts: int = 25_600
-    """Transitions collected before the first update round (openai/maddpg: batch x 25)."""
+    learning_starts: int = 60_000
+    """Transitions collected before the first update round: the first evaluation period."""
     buffer_size: int = 1_000_000
     """Replay buffer capacity, in transitions."""
     batch_size: int = 1024
@@ -70,6 +72,29 @@ class TrainConfig:
     share_params: bool = False
     """One set of actor and critic parameters for all agents (with a one-hot agent id input)."""
 
+    encoder_hidden: tuple[int, ...] = (512,)
+    """MD-MADDPG: hidden layers of each agent's observation encoder (eq. 3.1)."""
+    embedding_size: int = 200
+    """MD-MADDPG: size E of the observation embedding e_i."""
+    context_size: int = 200
+    """MD-MADDPG: size H of the context vector h_i."""
+    memory_size: int = 200
+    """MD-MADDPG: size M of the shared memory m."""
+    action_hidden: tuple[int, ...] = (256,)
+    """MD-MADDPG: hidden layers of each agent's action selector (eq. 3.7)."""
+    memory_context: bool = True
+    """MD-MADDPG: the read gate sees the context vector h_i (ablation: False)."""
+    memory_read: bool = True
+    """MD-MADDPG: agents read the memory (ablation: False, they see a blank memory)."""
+    memory_write: bool = True
+    """MD-MADDPG: agents write the memory (ablation: False, it stays as initialised)."""
+    comm_steps: int = 2
+    """CommNet: communication steps per action."""
+    attention_heads: int = 4
+    """MAAC: attention heads of the critics (must divide critic_hidden[-1])."""
+    entropy_coef: float = 0.01
+    """MAAC: weight alpha of the entropy term of the soft actor-critic."""
+
     gumbel_temperature: float = 1.0
     """Temperature of the Gumbel-Softmax relaxation (discrete actions)."""
     straight_through: bool = False
@@ -92,7 +117,7 @@ class TrainConfig:
 
     def env_overrides(self) -> dict:
         """The overrides this config passes to `envs.make`."""
-        overrides = {"continuous": self.continuous}
+        overrides = {} if self.continuous is None else {"continuous": self.continuous}
         if self.n_agents is not None:
             overrides["n_agents"] = self.n_agents
         if self.episode_length is not None:

@@ -39,3 +39,29 @@ def actor_loss(q: jax.Array, out: jax.Array, actor_reg: jax.Array) -> jax.Array:
     """Eq. 3.9 as a loss: -Q_i at agent i's policy action, plus `actor_reg` times the mean
     squared actor output (openai/maddpg), `[N]`. `q` `[B, N]`, `out` `[B, N, A]`."""
     return -jnp.mean(q, axis=0) + actor_reg * jnp.mean(out**2, axis=(0, 2))
+
+
+# --- the soft actor-critic of MAAC (section 2.4) ------------------------------------------
+def sample_one_hot(key: jax.Array, logits: jax.Array) -> jax.Array:
+    """One-hot samples of the categorical policies, without gradient, `[..., A]`."""
+    sample = jax.random.categorical(key, jax.lax.stop_gradient(logits))
+    return jax.nn.one_hot(sample, logits.shape[-1], dtype=logits.dtype)
+
+
+def log_prob(logits: jax.Array, one_hot: jax.Array) -> jax.Array:
+    """log pi(a | o) of one-hot actions, `[..., A] -> [...]`."""
+    return jnp.sum(one_hot * jax.nn.log_softmax(logits), axis=-1)
+
+
+def soft_actor_loss(
+    logits: jax.Array, actions: jax.Array, q_all: jax.Array, entropy_coef: jax.Array, actor_reg: jax.Array
+) -> jax.Array:
+    """MAAC's policy loss per agent `[N]`: -log pi(a_i) times the advantage over the
+    counterfactual baseline b_i = sum_a pi(a) Q_i(o, a, a_-i), with the entropy bonus
+    -alpha log pi(a_i); plus `actor_reg` times the mean squared logits. `logits`,
+    `actions`, `q_all` `[B, N, A]` (actions sampled from the policies)."""
+    log_pi = jax.nn.log_softmax(logits)
+    baseline = jnp.sum(jnp.exp(log_pi) * q_all, axis=-1)
+    taken = jnp.sum(actions * log_pi, axis=-1)
+    advantage = jax.lax.stop_gradient(jnp.sum(actions * q_all, axis=-1) - baseline - entropy_coef * taken)
+    return -jnp.mean(taken * advantage, axis=0) + actor_reg * jnp.mean(logits**2, axis=(0, 2))

@@ -38,10 +38,12 @@ def table(env, algo: str, summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_evaluation(run_dir: Path, env, algo: str, summary: dict, n_episodes: int, seeds: list[int]) -> tuple[Path, Path]:
-    """eval.json (every metric) and eval.md (the table's rows) in the run folder."""
+def write_evaluation(
+    run_dir: Path, env, algo: str, summary: dict, n_episodes: int, seeds: list[int], name: str = "eval"
+) -> tuple[Path, Path]:
+    """<name>.json (every metric) and <name>.md (the table's rows) in the run folder."""
     record = {"env": env.name, "algo": algo, "episodes_per_seed": n_episodes, "seeds": seeds, "metrics": summary}
-    json_path, table_path = run_dir / "eval.json", run_dir / "eval.md"
+    json_path, table_path = run_dir / f"{name}.json", run_dir / f"{name}.md"
     json_path.write_text(json.dumps(record, indent=2) + "\n")
     table_path.write_text(
         f"Evaluation of {algo} on {env.name}: {n_episodes} episodes per seed, seeds {seeds}, greedy policy.\n\n"

@@ -4,11 +4,13 @@
     state, metrics = jax.jit(train)(key)
     states, metrics = jax.jit(jax.vmap(train))(jax.random.split(key, 5))   # a seed sweep
 
-A run is the thesis's loop (section 3.4.2, Algorithm 1 without the memory): B
-parallel environments collect `update_every` transitions into the replay buffer,
-then one update round trains every agent's critic (eq. 3.10) and actor (eq. 3.9) on a
-minibatch and moves the targets by `tau`; every `eval_every` transitions the greedy
-policy plays `eval_episodes` episodes. Collection, replay, updates and evaluation are
+A run is the thesis's loop (section 3.4.2, Algorithm 1): B parallel environments
+collect `update_every` transitions into the replay buffer (with what the actors carry
+between steps, e.g. MD-MADDPG's memory, and what they read), then one update round
+trains every agent's critic and actor on a minibatch and moves the targets by `tau`;
+every `eval_every` transitions the greedy policy plays `eval_episodes` episodes. The
+losses are the algorithm's objective: "deterministic" (the DDPG family, eq. 3.9-3.10)
+or "soft" (MAAC's soft actor-critic). Collection, replay, updates and evaluation are
 one XLA program. `make_trainer` exposes the pieces: `init` (reset and the warm-up
 collection of `learning_starts` transitions), and `advance(state, periods)`, which the
 CLI calls chunk by chunk for its progress bar and checkpoints; the final state is the
@@ -39,6 +41,7 @@ import optax
 from flax import struct
 
 import envs
+from envs.core.environment import is_integer
 from marljax import algorithms, losses
 from marljax.actions import ActionHead
 from marljax.config import Derived, TrainConfig, derive
@@ -53,10 +56,11 @@ class HyperParams:
     gamma: float
     tau: float
     actor_reg: float
+    entropy_coef: float
 
     @classmethod
     def from_config(cls, config: TrainConfig) -> HyperParams:
-        return cls(config.lr_actor, config.lr_critic, config.gamma, config.tau, config.actor_reg)
+        return cls(config.lr_actor, config.lr_critic, config.gamma, config.tau, config.actor_reg, config.entropy_coef)
 
 
 @struct.dataclass
@@ -66,6 +70,8 @@ class Transition:
     reward: jax.Array  # [N]
     next_obs: jax.Array  # [N, obs_dim]: before any reset
     terminated: jax.Array  # []: no bootstrapping through it
+    context: Any = ()  # what the actors saw besides obs (MD-MADDPG: the memory each agent read)
+    next_carry: Any = ()  # what the actors keep after the step (MD-MADDPG: the memory)
 
 
 @struct.dataclass
@@ -79,6 +85,7 @@ class TrainState:
     buffer: Any
     env_state: Any
     obs: jax.Array  # [B, N, obs_dim]
+    carry: Any  # [B, ...]: what the actors keep between steps (MD-MADDPG: the memory), reset per episode
     noise: jax.Array  # [B, N, A]: Ornstein-Uhlenbeck state (zeros when unused)
     episode_return: jax.Array  # [B]: running return (agents' mean reward) of each environment
     key: jax.Array
@@ -104,7 +111,7 @@ class Trainer:
     update: Callable[[TrainState], tuple[TrainState, dict]]
     evaluate: Callable[[Any, jax.Array, int], dict]
 
-    greedy_policy: Callable[[Any], Callable]
+    greedy_policy: Callable[..., envs.RecurrentPolicy]
 
     def train(self, key: jax.Array, hparams: HyperParams | None = None) -> tuple[TrainState, dict]:
         """The whole run: init, then every evaluation period."""
@@ -130,14 +137,22 @@ def validate(config: TrainConfig) -> tuple[Any, algorithms.Algorithm, Derived]:
         value = getattr(config, name)
         if not low <= value <= high:
             raise ValueError(f"{name} must be in [{low}, {high}], got {value}")
-    for name in ("grad_clip", "actor_reg", "ou_theta", "ou_sigma", "gaussian_sigma"):
+    for name in ("grad_clip", "actor_reg", "ou_theta", "ou_sigma", "gaussian_sigma", "entropy_coef"):
         value = getattr(config, name)
         if not value >= 0:
             raise ValueError(f"{name} must be >= 0, got {value}")
-    for name in ("actor_hidden", "critic_hidden"):
+    for name in ("actor_hidden", "critic_hidden", "encoder_hidden", "action_hidden"):
         sizes = getattr(config, name)
         if not sizes or any(not isinstance(s, int) or s < 1 for s in sizes):
             raise ValueError(f"{name} must be a non-empty tuple of positive layer sizes, got {sizes!r}")
+    for name in ("embedding_size", "context_size", "memory_size", "comm_steps", "attention_heads"):
+        value = getattr(config, name)
+        if not is_integer(value) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if config.critic_hidden[-1] % config.attention_heads:
+        raise ValueError(
+            f"attention_heads ({config.attention_heads}) must divide the last critic layer ({config.critic_hidden[-1]})"
+        )
     return env, algorithm, derive(config)
 
 
@@ -149,40 +164,51 @@ def _polyak(target: Any, online: Any, tau: jax.Array) -> Any:
     return jax.tree.map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
 
 
+def _where_done(done: jax.Array, fresh: Any, carry: Any) -> Any:
+    """The carry of each environment, back to `fresh` where its episode ended."""
+    return jax.tree.map(lambda f, c: jnp.where(done.reshape(done.shape + (1,) * (c.ndim - 1)), f, c), fresh, carry)
+
+
 def make_trainer(config: TrainConfig) -> Trainer:
     env, algorithm, derived = validate(config)
     venv = envs.VecEnv(env, config.n_envs)
     n, action_size = env.n_agents, env.action_size
-    networks = algorithm.networks(n, env.obs_dim, action_size, config)
-    head = ActionHead.from_config(config, action_size)
-    per_agent = not config.share_params  # independent params: one optimizer per agent
+    networks = algorithm.build(n, env.obs_dim, action_size, config)
+    head = ActionHead.from_config(config, action_size, env.continuous)
     buffer = fbx.make_item_buffer(
         max_length=config.buffer_size, min_length=config.batch_size, sample_batch_size=config.batch_size, add_batches=True
     )
 
-    def optimize(grads, opt_state, params, learning_rate):
+    # Parameters with a leading agent axis get one optimiser (and gradient clip) per agent.
+    def optimize(grads, opt_state, params, learning_rate, per_agent):
         optimizer = _optimizer(learning_rate, config.grad_clip)
         update = jax.vmap(optimizer.update) if per_agent else optimizer.update
         updates, opt_state = update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state
 
-    def opt_init(params):
+    def opt_init(params, per_agent):
         optimizer = _optimizer(0.0, config.grad_clip)  # the state does not depend on the rate
         return jax.vmap(optimizer.init)(params) if per_agent else optimizer.init(params)
 
     # --- collection -----------------------------------------------------------------------
+    act = jax.vmap(networks.step, in_axes=(None, 0, 0))  # the B environments at once
+
+    def batched_carry(n_envs: int) -> Any:
+        return jax.tree.map(lambda x: jnp.broadcast_to(x, (n_envs,) + x.shape), networks.init_carry())
+
     def collect(state: TrainState, n_steps: int) -> tuple[TrainState, dict]:
         def step(state, _):
             key, key_act, key_env = jax.random.split(state.key, 3)
-            out = networks.policy(state.actor, state.obs)
+            out, context, carry = act(state.actor, state.obs, state.carry)
             action, noise = head.explore(key_act, out, state.noise)
             obs, env_state, reward, done, info = venv.step(key_env, state.env_state, head.to_env(action))
-            transition = Transition(state.obs, action, reward, info["final_obs"], info["terminated"])
+            transition = Transition(state.obs, action, reward, info["final_obs"], info["terminated"], context, carry)
             episode_return = state.episode_return + jnp.mean(reward, axis=-1)
             state = state.replace(
                 buffer=buffer.add(state.buffer, transition),
                 env_state=env_state,
                 obs=obs,
+                carry=_where_done(done, batched_carry(config.n_envs), carry),
                 noise=jnp.where(done[:, None, None], 0.0, noise),
                 episode_return=jnp.where(done, 0.0, episode_return),
                 key=key,
@@ -196,15 +222,48 @@ def make_trainer(config: TrainConfig) -> Trainer:
         return state, {"episodes": state.episodes - episodes, "return_sum": jnp.sum(returns)}
 
     # --- one update round -----------------------------------------------------------------
+    def deterministic_targets(state, batch, key):
+        """Eq. 3.10's y_i, the target actors acting in the next state from the carry the
+        step left (MD-MADDPG: the memory after every agent's write)."""
+        next_out, _, _ = act(state.target_actor, batch.next_obs, batch.next_carry)
+        next_q = networks.q(state.target_critic, batch.next_obs, losses.same_joint_action(head.relaxed(key, next_out)))
+        return losses.td_target(batch.reward, batch.terminated, next_q, state.hparams.gamma)
+
+    def deterministic_actor_loss(params, critic, batch, key, hp):
+        """Eq. 3.9: agent i's action from its policy (at the stored context), the others' from
+        the buffer, through agent i's critic."""
+        out = networks.policy(params, batch.obs, batch.context)
+        joint = losses.own_action_replaced(batch.action, head.relaxed(key, out))
+        return losses.actor_loss(networks.q(critic, batch.obs, joint), out, hp.actor_reg)
+
+    def soft_targets(state, batch, key):
+        """MAAC's y_i: the target policies' sampled next actions, minus alpha log pi'."""
+        logits = networks.policy(state.target_actor, batch.next_obs, ())
+        next_actions = losses.sample_one_hot(key, logits)
+        next_q = networks.q(state.target_critic, batch.next_obs, losses.same_joint_action(next_actions))
+        soft_q = next_q - state.hparams.entropy_coef * losses.log_prob(logits, next_actions)
+        return losses.td_target(batch.reward, batch.terminated, soft_q, state.hparams.gamma)
+
+    def soft_actor_loss(params, critic, batch, key, hp):
+        """MAAC's policy gradient with the counterfactual baseline, every agent's action
+        sampled from its current policy."""
+        logits = networks.policy(params, batch.obs, ())
+        actions = losses.sample_one_hot(key, logits)
+        q_all = networks.q_all(critic, batch.obs, losses.same_joint_action(actions))
+        return losses.soft_actor_loss(logits, actions, q_all, hp.entropy_coef, hp.actor_reg)
+
+    if algorithm.objective == "soft":
+        critic_targets, policy_loss = soft_targets, soft_actor_loss
+    else:
+        critic_targets, policy_loss = deterministic_targets, deterministic_actor_loss
+
     def update(state: TrainState) -> tuple[TrainState, dict]:
         key, key_sample, key_target, key_policy = jax.random.split(state.key, 4)
         hp = state.hparams
         batch = buffer.sample(state.buffer, key_sample).experience
 
-        # Critics first (eq. 3.10), against the target networks' next actions.
-        next_actions = head.relaxed(key_target, networks.policy(state.target_actor, batch.next_obs))
-        next_q = networks.q(state.target_critic, batch.next_obs, losses.same_joint_action(next_actions))
-        target = losses.td_target(batch.reward, batch.terminated, next_q, hp.gamma)
+        # Critics first, against the target networks.
+        target = critic_targets(state, batch, key_target)
 
         def critic_loss(params):
             q = networks.q(params, batch.obs, losses.same_joint_action(batch.action))
@@ -212,17 +271,15 @@ def make_trainer(config: TrainConfig) -> Trainer:
             return jnp.sum(per_agent), (per_agent, jnp.mean(q))
 
         (_, (critic_losses, q_mean)), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-        critic, critic_opt = optimize(grads, state.critic_opt, state.critic, hp.lr_critic)
+        critic, critic_opt = optimize(grads, state.critic_opt, state.critic, hp.lr_critic, networks.critic_per_agent)
 
-        # Then actors (eq. 3.9), through the updated critics.
+        # Then actors, through the updated critics.
         def actor_loss(params):
-            out = networks.policy(params, batch.obs)
-            joint = losses.own_action_replaced(batch.action, head.relaxed(key_policy, out))
-            per_agent = losses.actor_loss(networks.q(critic, batch.obs, joint), out, hp.actor_reg)
+            per_agent = policy_loss(params, critic, batch, key_policy, hp)
             return jnp.sum(per_agent), per_agent
 
         (_, actor_losses), grads = jax.value_and_grad(actor_loss, has_aux=True)(state.actor)
-        actor, actor_opt = optimize(grads, state.actor_opt, state.actor, hp.lr_actor)
+        actor, actor_opt = optimize(grads, state.actor_opt, state.actor, hp.lr_actor, networks.actor_per_agent)
 
         state = state.replace(
             actor=actor,
@@ -242,13 +299,27 @@ def make_trainer(config: TrainConfig) -> Trainer:
         return state, {**collected, **losses}
 
     # --- evaluation -------------------------------------------------------------------------
-    def greedy_policy(actor_params: Any) -> Callable:
-        """The learned deterministic policy, in `envs.evaluate`'s layout."""
-        return lambda key, obs, env_state: head.to_env(head.greedy(networks.policy(actor_params, obs)))
+    def greedy_policy(actor_params: Any, message_noise: float = 0.0) -> envs.RecurrentPolicy:
+        """The learned deterministic policy, executed decentralised (section 3.2.3), in
+        `envs.evaluate`'s layout; `message_noise` corrupts the agents' messages (section 3.6.2)."""
+        if message_noise and not algorithm.corruptible:
+            raise ValueError(f"message_noise needs an algorithm whose agents exchange messages; {config.algo} does not")
+        if not message_noise >= 0:
+            raise ValueError(f"message_noise must be >= 0, got {message_noise}")
 
-    def evaluate(actor_params: Any, key: jax.Array, n_episodes: int) -> dict:
+        def agent_step(params, obs, carry, key):
+            return networks.step(params, obs, carry, key, message_noise)
+
+        def step(key, obs, env_state, carry):
+            keys = jax.random.split(key, obs.shape[0])
+            out, _, carry = jax.vmap(agent_step, in_axes=(None, 0, 0, 0))(actor_params, obs, carry, keys)
+            return head.to_env(head.greedy(out)), carry
+
+        return envs.RecurrentPolicy(init=batched_carry, step=step)
+
+    def evaluate(actor_params: Any, key: jax.Array, n_episodes: int, message_noise: float = 0.0) -> dict:
         """Per-episode metrics of the greedy policy over `n_episodes` episodes."""
-        return envs.episode_metrics(env, greedy_policy(actor_params), n_episodes)(key)
+        return envs.episode_metrics(env, greedy_policy(actor_params, message_noise), n_episodes)(key)
 
     def period(state: TrainState, _) -> tuple[TrainState, dict]:
         state, rounds = jax.lax.scan(iteration, state, None, derived.updates_per_period)
@@ -277,23 +348,27 @@ def make_trainer(config: TrainConfig) -> Trainer:
         key, key_net, key_env = jax.random.split(key, 3)
         actor, critic = networks.init(key_net)
         obs, env_state = venv.reset(key_env)
+        _, example_context, _ = networks.step(actor, obs[0], networks.init_carry())
         example = Transition(
             obs=obs[0],
             action=jnp.zeros((n, action_size)),
             reward=jnp.zeros((n,)),
             next_obs=obs[0],
             terminated=jnp.zeros((), bool),
+            context=example_context,
+            next_carry=networks.init_carry(),
         )
         state = TrainState(
             actor=actor,
             critic=critic,
             target_actor=actor,
             target_critic=critic,
-            actor_opt=opt_init(actor),
-            critic_opt=opt_init(critic),
+            actor_opt=opt_init(actor, networks.actor_per_agent),
+            critic_opt=opt_init(critic, networks.critic_per_agent),
             buffer=buffer.init(example),
             env_state=env_state,
             obs=obs,
+            carry=batched_carry(config.n_envs),
             noise=jnp.zeros((config.n_envs, n, action_size)),
             episode_return=jnp.zeros((config.n_envs,)),
             key=key,

@@ -62,20 +62,28 @@ def test_vmap_over_keys_gives_independent_environments(env):
 
 
 def test_vmap_over_params(env):
-    """Params are traced: a batch of two agent sizes changes who collides, and each
-    element of the batch is the step under those params alone."""
+    """Params are traced: a batch of two values of a parameter changes the step (agent sizes:
+    who collides), and each element of the batch is the step under those params alone."""
     base = env.default_params
-    params = jax.tree.map(lambda *x: jnp.stack(x), base, base.replace(agent_size=1.5))
+    # Waterworld's pursuers pass through each other (no collisions, as in PettingZoo): there a
+    # batch of two sensor ranges, the second long enough for every ray to reach a wall.
+    waterworld = env.name == "waterworld"
+    varied = base.replace(sensor_range=2.0) if waterworld else base.replace(agent_size=1.5)
+    params = jax.tree.map(lambda *x: jnp.stack(x), base, varied)
     _, state = env.reset(jax.random.key(3))
     actions = jnp.zeros(env.action_shape, jnp.float32 if env.continuous else jnp.int32)
     step = jax.jit(jax.vmap(env.step, in_axes=(None, None, None, 0)))
     obs, _, reward, _, info = step(jax.random.key(4), state, actions, params)
-    # With size 1.5 every pair of agents in [-1, 1]^2 overlaps.
-    assert float(info["collisions"][1]) == env.n_agents * (env.n_agents - 1) / 2
+    if waterworld:  # the wall readings: 1 on rays that reach no wall
+        walls = obs[:, :, env.n_sensors : 2 * env.n_sensors]
+        assert bool(jnp.any(walls[0] == 1)) and bool(jnp.all(walls[1] < 1))
+    else:  # with size 1.5 every pair of agents in [-1, 1]^2 overlaps
+        assert float(info["collisions"][1]) == env.n_agents * (env.n_agents - 1) / 2
     alone_obs, _, alone_reward, _, alone_info = jax.jit(env.step)(jax.random.key(4), state, actions, base)
     np.testing.assert_allclose(obs[0], alone_obs, atol=1e-6)
     np.testing.assert_allclose(reward[0], alone_reward, atol=1e-6)
-    assert float(info["collisions"][0]) == float(alone_info["collisions"])
+    for name in env.metrics:
+        np.testing.assert_allclose(info[name][0], alone_info[name], atol=1e-5, err_msg=name)
 
 
 def test_vec_env_steps_like_vmapped_single_environments(env):

@@ -1,5 +1,7 @@
-"""MADDPG learns Cooperative Navigation with two agents within a CI budget, and a learner
-with a broken critic target does not pass the same bar."""
+"""MADDPG and MD-MADDPG learn Cooperative Navigation with two agents within a CI budget,
+and a learner with a broken critic target does not pass the same bar."""
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -48,6 +50,22 @@ def learned_return(config: TrainConfig) -> np.ndarray:
 def test_maddpg_learns_cooperative_navigation(bar):
     threshold, scripted, random = bar
     returns = learned_return(CONFIG)
+    assert (returns > threshold).all(), f"learned {returns}, bar {threshold:.1f} (scripted {scripted:.1f}, random {random:.1f})"
+
+
+def test_md_maddpg_learns_cooperative_navigation(bar):
+    """The memory-driven actors (small sizes, same schedule): about 100 s here."""
+    threshold, scripted, random = bar
+    config = dataclasses.replace(
+        CONFIG,
+        algo="md_maddpg",
+        encoder_hidden=(64,),
+        embedding_size=32,
+        context_size=32,
+        memory_size=32,
+        action_hidden=(64,),
+    )
+    returns = learned_return(config)
     assert (returns > threshold).all(), f"learned {returns}, bar {threshold:.1f} (scripted {scripted:.1f}, random {random:.1f})"
 
 

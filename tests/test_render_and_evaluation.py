@@ -76,5 +76,5 @@ def test_record_episode_stops_at_the_end_of_the_episode():
 
 
 def test_unknown_policy_name_is_refused():
-    with pytest.raises(ValueError, match="policy must be 'scripted', 'random' or a function"):
+    with pytest.raises(ValueError, match="policy must be 'scripted', 'random', a function"):
         envs.evaluate(envs.make("cn"), jax.random.key(0), "greedy", 4)

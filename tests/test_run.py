@@ -114,7 +114,9 @@ def test_cli_list_and_errors(capsys, tmp_path):
     cli.main(["list"])
     out = capsys.readouterr().out
     assert "sync_cn" in out and "maddpg" in out and "ma_maddpg" in out
-    with pytest.raises(SystemExit, match="unknown algorithm 'qmix'; available: ddpg, maddpg, ma_maddpg"):
+    with pytest.raises(
+        SystemExit, match="unknown algorithm 'qmix'; available: ddpg, maddpg, ma_maddpg, md_maddpg, commnet, maac"
+    ):
         cli.main(["train", "--algo", "qmix", "--runs-dir", str(tmp_path)])
     with pytest.raises(SystemExit, match="batch_size \\(2000000\\) must not exceed buffer_size"):
         cli.main(["train", "--batch-size", "2000000", "--runs-dir", str(tmp_path)])
@@ -129,3 +131,5 @@ def test_cli_eval_rewrites_the_table(finished, capsys, tmp_path):
     out = capsys.readouterr().out
     assert "checkpoint after 2 of 2" in out and "Reward" in out
     assert json.loads((tmp_path / "copy" / "eval.json").read_text())["episodes_per_seed"] == 8
+    with pytest.raises(SystemExit, match="message_noise needs an algorithm whose agents exchange messages; maddpg"):
+        cli.main(["eval", str(tmp_path / "copy"), "--message-noise", "1.0"])

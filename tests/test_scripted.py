@@ -12,6 +12,9 @@ N_EPISODES = 64
 @pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
 @pytest.mark.parametrize("name", envs.names())
 def test_scripted_policy_beats_random(name, continuous):
+    kind = "continuous" if continuous else "discrete"
+    if kind not in envs.make(name).action_kinds:
+        pytest.skip(f"{name} has no {kind} actions")
     env = envs.make(name, continuous=continuous)
     key = jax.random.key(0)
     scripted = envs.evaluate(env, key, "scripted", N_EPISODES)["return"]

@@ -137,17 +137,33 @@ def test_bad_configs_fail_before_compiling(tiny, change, message):
 
 
 def test_an_algorithm_refuses_an_action_type_it_lacks(tiny, monkeypatch):
-    continuous_only = algorithms.Algorithm("cont_only", "for the test", False, True, action_kinds=("continuous",))
+    maddpg = algorithms.get("maddpg")
+    continuous_only = algorithms.Algorithm("cont_only", "for the test", maddpg.build, action_kinds=("continuous",))
     monkeypatch.setitem(algorithms.ALGORITHMS, "cont_only", continuous_only)
     with pytest.raises(ValueError, match="cont_only supports continuous actions only; cn is discrete"):
         make_trainer(dataclasses.replace(tiny, algo="cont_only"))
 
 
-def test_every_algorithm_trains(tiny):
-    for name in ("ddpg", "ma_maddpg"):
-        config = dataclasses.replace(tiny, algo=name, total_steps=3_000, share_params=name == "ddpg")
-        _, metrics = jax.jit(make_trainer(config).train)(jax.random.key(7))
-        assert np.isfinite(metrics["critic_loss"]).all(), name
+SMALL_COMMUNICATION = {"encoder_hidden": (16,), "embedding_size": 8, "context_size": 8, "memory_size": 8, "action_hidden": (16,)}
+
+
+@pytest.mark.parametrize(
+    ("name", "changes"),
+    [
+        ("ddpg", {"share_params": True}),
+        ("ma_maddpg", {}),
+        ("md_maddpg", SMALL_COMMUNICATION),
+        ("md_maddpg", {**SMALL_COMMUNICATION, "share_params": True, "continuous": True}),
+        ("commnet", {"continuous": True}),
+        ("maac", {"attention_heads": 2}),
+    ],
+)
+def test_every_algorithm_trains(tiny, name, changes):
+    config = dataclasses.replace(tiny, algo=name, total_steps=3_000, **changes)
+    trainer = make_trainer(config)
+    state, metrics = jax.jit(trainer.train)(jax.random.key(7))
+    assert np.isfinite(metrics["critic_loss"]).all() and np.isfinite(metrics["actor_loss"]).all(), name
+    assert np.isfinite(metrics["eval_return"]).all(), name
 
 
 def test_the_config_defaults_are_the_thesis_settings():
@@ -156,3 +172,4 @@ def test_the_config_defaults_are_the_thesis_settings():
     assert (config.buffer_size, config.batch_size, config.update_every, config.grad_clip) == (10**6, 1024, 100, 0.5)
     assert (config.ou_theta, config.ou_sigma) == (0.15, 0.3)
     assert config.total_steps == 60_000 * 100
+    make_trainer(config)  # the defaults are a valid schedule

@@ -63,6 +63,12 @@ class Scene:
 
     circles: tuple[Circle, ...]
     caption: str = ""
+    #: (x_min, y_min, x_max, y_max) of the square drawn under the circles: the spawn square
+    #: of the navigation tasks, or the walls of a walled arena.
+    square: tuple[float, float, float, float] = (-1.0, -1.0, 1.0, 1.0)
+    #: The world ends at `square` (walls): the camera frames the square. Otherwise it is
+    #: centred on the origin and widened until every circle fits.
+    walled: bool = False
 
 
 class Environment(abc.ABC):
@@ -71,17 +77,21 @@ class Environment(abc.ABC):
     name: ClassVar[str]
     metrics: ClassVar[Mapping[str, Metric]]
     table_metrics: ClassVar[tuple[str, ...]]  # the rows of the thesis's results tables, after the reward
+    action_kinds: ClassVar[tuple[str, ...]] = ("discrete", "continuous")  # what `continuous` may choose
+    params_type: ClassVar[type]  # the params dataclass
+    param_defaults: ClassVar[dict] = {}  # where this environment's defaults differ from params_type's
     n_agents: int
     continuous: bool
+    params: Any = None  # this instance's default params; None: the class defaults
+
+    @property
+    def default_params(self) -> Any:
+        return self.params_type(**self.param_defaults) if self.params is None else self.params
 
     # --- what subclasses provide -------------------------------------------------------
     @property
     @abc.abstractmethod
     def obs_dim(self) -> int: ...
-
-    @property
-    @abc.abstractmethod
-    def default_params(self) -> Any: ...
 
     @abc.abstractmethod
     def validate(self, params: Any) -> None:

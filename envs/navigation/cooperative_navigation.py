@@ -151,10 +151,6 @@ class CooperativeNavigation(Environment):
     def obs_dim(self) -> int:
         return 4 + 2 * self.n_landmarks + 4 * (self.n_agents - 1) + self.task_obs_dim
 
-    @property
-    def default_params(self) -> NavigationParams:
-        return self.params_type(**self.param_defaults) if self.params is None else self.params
-
     def validate(self, params: NavigationParams) -> None:
         p, name = params, self.name
         check_fields(name, p)

@@ -255,11 +255,7 @@ class SwappingCN(_Coordination):
         completed = jnp.where(occupying, all_occupied, swapping & all_arrived)
         partial = jnp.where(occupying, (geom.n_occupied > 0) & ~all_occupied, swapping & (n_arrived > 0) & ~all_arrived)
         remaining = jnp.where(occupying, jnp.sum(geom.nearest, axis=0), jnp.where(swapping, jnp.sum(to_target, axis=0), 0.0))
-        team = (
-            params.completion_bonus * completed
-            - params.not_sync_penalty * partial
-            - params.distance_weight * remaining
-        )
+        team = params.completion_bonus * completed - params.not_sync_penalty * partial - params.distance_weight * remaining
         phase = phase + completed
         terminated = (phase == 2) & params.terminate_on_completion
         return SwapState(phase=phase, target=target), self.team_reward(team, geom, params), terminated, {"phase": phase}

@@ -1,0 +1,279 @@
+"""The chapter 3 experiments, one command each:
+
+    python -m experiments.chapter3 table-3-1 --budget reduced
+    python -m experiments.chapter3 all --budget smoke
+
+Commands: table-3-1 (five algorithms, six environments, two agents), table-3-2 and
+table-3-3 (Cooperative Navigation and its partially observable version with 3 to 6
+agents), table-3-4 (MD-MADDPG's ablations), table-3-5 (MD-MADDPG with its memory
+corrupted at evaluation), figures (3.3 and 3.4: PCA of what the agents write and read),
+seeds (figures 3.5 and 3.6: seed sensitivity, MANOVA), memory (figure 3.7: reward
+against memory size), all. Every run is vmapped over the budget's seeds. Results go to
+experiments/results/chapter3/<budget>/ next to the thesis's numbers; a cell already
+there is not trained again (delete its files to redo it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+from pathlib import Path
+from typing import Literal
+
+import jax
+import numpy as np
+import tyro
+
+import envs
+from experiments.chapter3 import analysis, budgets, cells, communication
+from experiments.chapter3 import thesis_numbers as thesis
+from marljax import report
+from marljax.train import make_trainer
+
+ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter3"
+ENVS = tuple(thesis.ENV_METRICS)
+FIGURE_ENVS = ("sequential_cn", "swapping_cn", "sync_cn", "waterworld")
+ABLATIONS = {"no_context": {"memory_context": False}, "no_read": {"memory_read": False}, "no_write": {"memory_write": False}}
+CORRUPTION_STD = 1.0  # section 3.6.2: N(0, 1)
+
+
+def ours(record: dict, env: str) -> dict:
+    """A cell's results under the thesis's metric names."""
+    summary = cells.cell_summary(record)
+    return {metric: summary[name] for metric, name in thesis.ENV_METRIC_NAMES[env].items() if name in summary}
+
+
+@dataclasses.dataclass
+class Experiment:
+    budget: budgets.Budget
+    root: Path = ROOT
+    envs: tuple[str, ...] = ENVS
+    algos: tuple[str, ...] = thesis.ALGORITHMS
+    agents: tuple[int, ...] = thesis.N_AGENTS
+
+    @property
+    def out(self) -> Path:
+        return self.root / self.budget.name
+
+    @property
+    def env_labels(self) -> dict[str, str]:
+        return {env: thesis.ENV_LABELS[env] for env in self.envs}
+
+    def cell(self, env: str, algo: str, n_agents: int = 2, tag: str = "", **changes) -> dict:
+        name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
+        return cells.run_cell(self.out, name, self.budget.config(env, algo, n_agents, **changes))
+
+    def write(self, name: str, text: str) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / name).write_text(text)
+        print(f"wrote {self.out / name}")
+
+    def heading(self, title: str) -> str:
+        b = self.budget
+        sizes = ", ".join(f"{name} {value}" for name, value in b.sizes.items()) or "the thesis's (section 3.4.2)"
+        return (
+            f"# {title}\n\nBudget `{b.name}`: {b.episodes:,} training episodes of 100 steps (Waterworld"
+            f" {b.waterworld_episodes:,} of {b.waterworld_episode_length:,}), {b.seeds} seeds, minibatches of"
+            f" {b.batch_size}, network sizes: {sizes}; evaluation over {b.final_episodes:,} episodes in all (greedy"
+            f" policies). Machine: {platform.processor() or platform.machine()}, {jax.devices()[0].platform}"
+            f" ({len(jax.devices())} device(s)), jax {jax.__version__}. Each cell: ours mean ± std (thesis mean ± std).\n\n"
+        )
+
+    # --- tables ------------------------------------------------------------------------------
+    def table_3_1(self) -> None:
+        results = {}
+        for env in self.envs:
+            for algo in self.algos:
+                if thesis.TABLE_3_1[env]["return"][algo] is None:  # MAAC on Waterworld: NA
+                    continue
+                results.setdefault(env, {})
+                for metric, cell in ours(self.cell(env, algo), env).items():
+                    results[env].setdefault(metric, {})[algo] = cell
+        table = analysis.markdown_table(
+            results, thesis.TABLE_3_1, self.algos, None, self.env_labels, thesis.METRIC_LABELS, thesis.ALGORITHM_LABELS
+        )
+        text = self.heading("Table 3.1: five algorithms on six environments, two agents") + table
+        self.write("table_3_1.md", text + "\n" + self.references())
+
+    def references(self) -> str:
+        """The scripted and random policies' rewards on the same environments: the scale of each row."""
+        lines = ["| Environment | scripted policy | random policy |", "|---|---:|---:|"]
+        for env in self.envs:
+            made = self.budget.config(env, "maddpg").make_env()
+            rewards = []
+            for policy in ("scripted", "random"):
+                returns = envs.evaluate(made, jax.random.key(0), policy, self.budget.final_episodes)["return"]
+                rewards.append(f"{returns.mean():.2f} ± {returns.std():.2f}")
+            lines.append(f"| {thesis.ENV_LABELS[env]} | {rewards[0]} | {rewards[1]} |")
+        intro = "Reference rewards over the same number of episodes (the reward scales are this project's, not the thesis's):"
+        return intro + "\n\n" + "\n".join(lines) + "\n"
+
+    def scaling(self, number: str, env: str, published: dict) -> None:
+        results = {}
+        for n in self.agents:
+            for algo in self.algos:
+                for metric, cell in ours(self.cell(env, algo, n), env).items():
+                    results.setdefault(n, {}).setdefault(metric, {})[algo] = cell
+        table = analysis.markdown_table(
+            results,
+            published,
+            self.algos,
+            thesis.SCALING_METRICS,
+            {n: str(n) for n in thesis.N_AGENTS},
+            thesis.METRIC_LABELS,
+            thesis.ALGORITHM_LABELS,
+            row_header="# agents",
+        )
+        title = f"Table 3.{number}: {thesis.ENV_LABELS[env]} with 3 to 6 agents"
+        self.write(f"table_3_{number}.md", self.heading(title) + table)
+
+    def table_3_2(self) -> None:
+        self.scaling("2", "cn", thesis.TABLE_3_2)
+
+    def table_3_3(self) -> None:
+        self.scaling("3", "po_cn", thesis.TABLE_3_3)
+
+    def table_3_4(self) -> None:
+        results = {}
+        for env in self.envs:
+            variants = {"md_maddpg": self.cell(env, "md_maddpg")}
+            variants.update({tag: self.cell(env, "md_maddpg", tag=tag, **change) for tag, change in ABLATIONS.items()})
+            for variant, record in variants.items():
+                for metric, cell in ours(record, env).items():
+                    results.setdefault(env, {}).setdefault(metric, {})[variant] = cell
+        table = analysis.markdown_table(
+            results, thesis.TABLE_3_4, thesis.VARIANTS, None, self.env_labels, thesis.METRIC_LABELS, thesis.VARIANT_LABELS
+        )
+        self.write("table_3_4.md", self.heading("Table 3.4: MD-MADDPG without context, read or write") + table)
+
+    def table_3_5(self) -> None:
+        corrupted, clean = {}, {}
+        for env in self.envs:
+            record = self.cell(env, "md_maddpg")
+            config, actors = cells.load_actors(self.out, record)
+            per_episode = cells.evaluate(config, actors, CORRUPTION_STD)
+            summary = cells.cell_summary({"metrics": report.summarise(make_trainer(config).env, per_episode)})
+            corrupted[env] = {m: summary[name] for m, name in thesis.ENV_METRIC_NAMES[env].items() if name in summary}
+            clean[env] = ours(record, env)
+        labels = self.env_labels
+        columns = {None: "MD-MADDPG, noise"}
+        table = analysis.markdown_table(corrupted, thesis.TABLE_3_5, None, None, labels, thesis.METRIC_LABELS, columns)
+        columns = {None: "MD-MADDPG, no noise"}
+        clean_table = analysis.markdown_table(clean, thesis.TABLE_3_5, None, None, labels, thesis.METRIC_LABELS, columns)
+        note = (
+            f"Gaussian noise of standard deviation {CORRUPTION_STD} added to the memory before every agent's access, at"
+            " evaluation only, on the MD-MADDPG policies of table 3.1.\n\n"
+        )
+        text = self.heading("Table 3.5: MD-MADDPG with its memory corrupted at evaluation") + note + table
+        text += "\nThe same policies without noise (in brackets, the thesis's noisy numbers again):\n\n" + clean_table
+        self.write("table_3_5.md", text)
+
+    # --- figures -----------------------------------------------------------------------------
+    def figures(self) -> None:
+        lines = ["| Environment | Vector | Agent | Variance explained by PC1-3 |", "|---|---|---|---:|"]
+        for env in (e for e in FIGURE_ENVS if e in self.envs):
+            record = self.cell(env, "md_maddpg")
+            config, actors = cells.load_actors(self.out, record)
+            trainer = make_trainer(config)
+            actor = jax.tree.map(lambda x: x[0], actors)  # the first seed's policy
+            episode = communication.trace(trainer, actor, jax.random.key(2024))
+            for vector, figure in (("write", "3_3"), ("read", "3_4")):
+                symbol = "m′" if vector == "write" else "r_i"
+                title = f"{thesis.ENV_LABELS[env]}: principal components of {symbol} ({self.budget.name})"
+                path = self.out / f"figure_{figure}_{env}.png"
+                ratios = analysis.communication_figure(path, episode[vector], episode["phase"], title)
+                for agent, ratio in enumerate(ratios):
+                    lines.append(f"| {thesis.ENV_LABELS[env]} | {vector} | {agent + 1} | {float(np.sum(ratio)):.1%} |")
+        text = self.heading("Figures 3.3 and 3.4: what MD-MADDPG's agents write and read")
+        text += "One episode of the first seed's greedy policy: figure_3_3_<env>.png (writes m′), figure_3_4_<env>.png"
+        text += " (reads r_i).\n"
+        text += "The thesis reports that three components explain over 80% of the variance in all cases.\n\n"
+        self.write("figures.md", text + "\n".join(lines) + "\n")
+
+    def seeds(self) -> None:
+        lines = ["| Environment | MANOVA p (ours) | MANOVA p (thesis) |", "|---|---:|---:|"]
+        study = dataclasses.replace(self.budget, seeds=self.budget.seed_study)
+        for env, figure in ((e, f) for e, f in (("swapping_cn", "3_5"), ("sequential_cn", "3_6")) if e in self.envs):
+            if study.seeds == self.budget.seeds:  # table 3.1's run has the seeds already
+                record = self.cell(env, "md_maddpg")
+            else:
+                record = cells.run_cell(self.out, f"{env}-2-md_maddpg-seeds", study.config(env, "md_maddpg"))
+            groups = [
+                np.stack([r, d], axis=1)
+                for r, d in zip(record["per_episode_return"], record["per_episode"]["distance_travelled"])
+            ]
+            _, _, _, _, p_value = analysis.manova(groups)
+            analysis.seed_boxplot(
+                self.out / f"figure_{figure}_{env}.png",
+                {seed: np.asarray(r) for seed, r in zip(record["seeds"], record["per_episode_return"])},
+                p_value,
+                f"MD-MADDPG on {thesis.ENV_LABELS[env]}: reward per seed ({self.budget.name})",
+            )
+            lines.append(f"| {thesis.ENV_LABELS[env]} | {p_value:.4g} | {thesis.MANOVA_P_VALUES[env]} |")
+        text = self.heading("Figures 3.5 and 3.6: seed sensitivity of MD-MADDPG")
+        text += f"{study.seeds} seeds; MANOVA (Wilks' lambda) over the per-episode (reward, distance travelled) of each seed.\n\n"
+        self.write("seeds.md", text + "\n".join(lines) + "\n")
+
+    def memory(self) -> None:
+        sizes, means, stds = [], [], []
+        for size in self.budget.memory_sizes:
+            default = self.budget.config("swapping_cn", "md_maddpg").memory_size
+            tag = "" if size == default else f"memory_{size}"  # the default size is table 3.1's run
+            record = self.cell("swapping_cn", "md_maddpg", tag=tag, memory_size=size)
+            sizes.append(size)
+            means.append(record["metrics"]["return"]["mean"])
+            stds.append(record["metrics"]["return"]["std"])
+        analysis.memory_size_plot(
+            self.out / "figure_3_7.png",
+            sizes,
+            means,
+            stds,
+            f"MD-MADDPG on Swapping CN: reward against memory size ({self.budget.name})",
+        )
+        rows = "\n".join(f"| {s} | {m:.2f} ± {d:.2f} |" for s, m, d in zip(sizes, means, stds))
+        text = self.heading("Figure 3.7: reward against memory size, Swapping CN")
+        text += f"The thesis finds 200 best with its networks.\n\n| Memory size | Reward |\n|---:|---:|\n{rows}\n"
+        self.write("memory.md", text)
+
+
+COMMANDS = {
+    "table-3-1": Experiment.table_3_1,
+    "table-3-2": Experiment.table_3_2,
+    "table-3-3": Experiment.table_3_3,
+    "table-3-4": Experiment.table_3_4,
+    "table-3-5": Experiment.table_3_5,
+    "figures": Experiment.figures,
+    "seeds": Experiment.seeds,
+    "memory": Experiment.memory,
+}
+
+
+Command = Literal["table-3-1", "table-3-2", "table-3-3", "table-3-4", "table-3-5", "figures", "seeds", "memory", "all"]
+
+
+def main(
+    command: tyro.conf.Positional[Command],
+    budget: Literal["smoke", "reduced", "thesis"] = "smoke",
+    envs: tuple[str, ...] = ENVS,
+    algos: tuple[str, ...] = thesis.ALGORITHMS,
+    agents: tuple[int, ...] = thesis.N_AGENTS,
+    results_dir: Path = ROOT,
+) -> None:
+    """Runs one chapter 3 experiment (or all) at a budget, on a subset of the environments,
+    algorithms and (tables 3.2, 3.3) numbers of agents if asked."""
+    for name, chosen, allowed in (("envs", envs, ENVS), ("algos", algos, thesis.ALGORITHMS), ("agents", agents, thesis.N_AGENTS)):
+        unknown = [x for x in chosen if x not in allowed]
+        if unknown:
+            raise SystemExit(f"error: unknown {name} {unknown}; allowed: {', '.join(map(str, allowed))}")
+    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents)
+    for name, method in COMMANDS.items():
+        if command in (name, "all"):
+            method(experiment)
+    (experiment.out / "cells").mkdir(parents=True, exist_ok=True)
+    index = sorted(p.stem for p in (experiment.out / "cells").glob("*.json"))
+    (experiment.out / "cells" / "index.json").write_text(json.dumps(index, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    tyro.cli(main)

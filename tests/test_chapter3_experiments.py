@@ -1,0 +1,49 @@
+"""The chapter 3 experiment commands at the smoke budget: every output is written, our
+numbers stand next to the thesis's, and a finished cell is not trained again."""
+
+import json
+
+import pytest
+
+from experiments.chapter3 import __main__ as chapter3
+from experiments.chapter3 import budgets, cells
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    root = tmp_path_factory.mktemp("chapter3")
+    for command in ("table-3-1", "table-3-5", "figures", "seeds", "memory"):
+        chapter3.main(command, "smoke", envs=("swapping_cn",), algos=("md_maddpg",), results_dir=root)
+    return root / "smoke"
+
+
+def test_the_tables_and_figures_are_written(results):
+    names = {p.name for p in results.iterdir()}
+    expected = {"table_3_1.md", "table_3_5.md", "figures.md", "seeds.md", "memory.md", "figure_3_7.png"}
+    expected |= {"figure_3_3_swapping_cn.png", "figure_3_4_swapping_cn.png", "figure_3_5_swapping_cn.png"}
+    assert expected <= names, expected - names
+    table = (results / "table_3_1.md").read_text()
+    assert "Budget `smoke`" in table and "Swapping CN" in table and "(129.63 ± 47.26)" in table  # the thesis's MD-MADDPG reward
+    record = json.loads((results / "cells" / "swapping_cn-2-md_maddpg.json").read_text())
+    ours = record["metrics"]["return"]
+    assert f"{ours['mean']:.2f} ± {ours['std']:.2f} (129.63 ± 47.26)" in table
+    assert record["episodes_per_seed"] * len(record["seeds"]) == budgets.get("smoke").final_episodes
+    assert "Variance explained" in (results / "figures.md").read_text()
+    assert "MANOVA p" in (results / "seeds.md").read_text()
+
+
+def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("trained again")
+
+    monkeypatch.setattr(cells, "make_trainer", refuse)
+    config = budgets.get("smoke").config("swapping_cn", "md_maddpg")
+    record = cells.run_cell(results, "swapping_cn-2-md_maddpg", config)
+    assert record["name"] == "swapping_cn-2-md_maddpg"
+
+
+def test_unknown_choices_are_refused(tmp_path):
+    with pytest.raises(SystemExit, match="unknown envs \\['nowhere'\\]"):
+        chapter3.main("table-3-1", "smoke", envs=("nowhere",), results_dir=tmp_path)
+    with pytest.raises(ValueError, match="unknown budget"):
+        budgets.get("huge")
