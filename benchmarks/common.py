@@ -2,24 +2,16 @@
 
 from __future__ import annotations
 
-import os
-import platform
 import time
 from pathlib import Path
 
 import jax
 
+from marljax.report import machine
+
+__all__ = ["best_time", "machine", "quote_in_readme", "versions", "write_results"]
+
 README = Path(__file__).parent.parent / "README.md"
-
-
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, JAX on {jax.devices()[0].platform}"
 
 
 def versions() -> str:

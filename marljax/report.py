@@ -4,13 +4,27 @@ and learning curves as in figure 5.2."""
 from __future__ import annotations
 
 import json
+import os
+import platform
 from pathlib import Path
 
+import jax
 import matplotlib
 
 matplotlib.use("Agg")  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+
+def machine() -> str:
+    """The CPU model, core count, system and JAX platform, for results files."""
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, JAX on {jax.devices()[0].platform}"
 
 
 def summarise(env, per_episode: dict) -> dict:

@@ -143,6 +143,8 @@ def test_memory_noise_changes_what_agents_read_and_is_refused_without_messages()
     actor, _ = trainer.networks.init(jax.random.key(0))
     with pytest.raises(ValueError, match="message_noise needs an algorithm"):
         trainer.greedy_policy(actor, message_noise=1.0)
+    with pytest.raises(ValueError, match="message_noise must be >= 0"):
+        make_trainer(SMALL).greedy_policy(None, message_noise=-1.0)
 
 
 def test_commnet_averages_the_other_agents_and_is_permutation_equivariant():

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 from pathlib import Path
 from typing import Literal
 
@@ -76,8 +75,8 @@ class Experiment:
             f"# {title}\n\nBudget `{b.name}`: {b.episodes:,} training episodes of 100 steps (Waterworld"
             f" {b.waterworld_episodes:,} of {b.waterworld_episode_length:,}), {b.seeds} seeds, minibatches of"
             f" {b.batch_size}, network sizes: {sizes}; evaluation over {b.final_episodes:,} episodes in all (greedy"
-            f" policies). Machine: {platform.processor() or platform.machine()}, {jax.devices()[0].platform}"
-            f" ({len(jax.devices())} device(s)), jax {jax.__version__}. Each cell: ours mean ± std (thesis mean ± std).\n\n"
+            f" policies). Machine: {report.machine()}, jax {jax.__version__}. Each cell: ours mean ± std (thesis mean ±"
+            " std).\n\n"
         )
 
     # --- tables ------------------------------------------------------------------------------
