@@ -207,7 +207,7 @@ class Experiment:
                 self.out / f"figure_{figure}_{env}.png",
                 {seed: np.asarray(r) for seed, r in zip(record["seeds"], record["per_episode_return"])},
                 p_value,
-                f"MD-MADDPG on {thesis.ENV_LABELS[env]}: reward per seed ({self.budget.name})",
+                f"MD-MADDPG, {thesis.ENV_LABELS[env]} ({self.budget.name})",
             )
             lines.append(f"| {thesis.ENV_LABELS[env]} | {p_value:.4g} | {thesis.MANOVA_P_VALUES[env]} |")
         text = self.heading("Figures 3.5 and 3.6: seed sensitivity of MD-MADDPG")

@@ -385,7 +385,7 @@ def seed_boxplot(
     ax.set_xticks(range(1, len(data) + 1), labels)
     ax.set_xlabel("seed")
     ax.set_ylabel("reward")
-    ax.set_title(title if p_value is None else f"{title}\nMANOVA p-value = {p_value:.4f}")
+    ax.set_title(title if p_value is None else f"{title}\nMANOVA p-value = {p_value:.4g}")
     ax.grid(axis="y", alpha=0.3)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
