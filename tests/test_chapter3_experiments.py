@@ -47,3 +47,13 @@ def test_unknown_choices_are_refused(tmp_path):
         chapter3.main("table-3-1", "smoke", envs=("nowhere",), results_dir=tmp_path)
     with pytest.raises(ValueError, match="unknown budget"):
         budgets.get("huge")
+
+
+def test_the_scaling_table_has_a_row_and_a_reference_per_agent_count(tmp_path):
+    chapter3.main("table-3-2", "smoke", algos=("maddpg",), agents=(3,), results_dir=tmp_path)
+    table = (tmp_path / "smoke" / "table_3_2.md").read_text()
+    record = json.loads((tmp_path / "smoke" / "cells" / "cn-3-maddpg.json").read_text())
+    ours = record["metrics"]["return"]
+    assert f"| 3 | Reward | {ours['mean']:.2f} ± {ours['std']:.2f} (-4.02 ± 0.32) |" in table  # the thesis's MADDPG, 3 agents
+    references = table.split("| # agents | scripted policy | random policy |")[1].splitlines()
+    assert references[2].startswith("| 3 | ") and len(references) == 3  # one row, for the one agent count run

@@ -93,18 +93,20 @@ class Experiment:
             results, thesis.TABLE_3_1, self.algos, None, self.env_labels, thesis.METRIC_LABELS, thesis.ALGORITHM_LABELS
         )
         text = self.heading("Table 3.1: five algorithms on six environments, two agents") + table
-        self.write("table_3_1.md", text + "\n" + self.references())
+        references = self.references({thesis.ENV_LABELS[env]: (env, 2) for env in self.envs}, "Environment")
+        self.write("table_3_1.md", text + "\n" + references)
 
-    def references(self) -> str:
-        """The scripted and random policies' rewards on the same environments: the scale of each row."""
-        lines = ["| Environment | scripted policy | random policy |", "|---|---:|---:|"]
-        for env in self.envs:
-            made = self.budget.config(env, "maddpg").make_env()
+    def references(self, rows: dict[str, tuple[str, int]], row_header: str) -> str:
+        """The scripted and random policies' rewards on the same environments: the scale of
+        each row. `rows` maps a row's label to its (environment, number of agents)."""
+        lines = [f"| {row_header} | scripted policy | random policy |", "|---|---:|---:|"]
+        for label, (env, n_agents) in rows.items():
+            made = self.budget.config(env, "maddpg", n_agents).make_env()
             rewards = []
             for policy in ("scripted", "random"):
                 returns = envs.evaluate(made, jax.random.key(0), policy, self.budget.final_episodes)["return"]
                 rewards.append(f"{returns.mean():.2f} ± {returns.std():.2f}")
-            lines.append(f"| {thesis.ENV_LABELS[env]} | {rewards[0]} | {rewards[1]} |")
+            lines.append(f"| {label} | {rewards[0]} | {rewards[1]} |")
         intro = "Reference rewards over the same number of episodes (the reward scales are this project's, not the thesis's):"
         return intro + "\n\n" + "\n".join(lines) + "\n"
 
@@ -125,7 +127,8 @@ class Experiment:
             row_header="# agents",
         )
         title = f"Table 3.{number}: {thesis.ENV_LABELS[env]} with 3 to 6 agents"
-        self.write(f"table_3_{number}.md", self.heading(title) + table)
+        references = self.references({str(n): (env, n) for n in self.agents}, "# agents")
+        self.write(f"table_3_{number}.md", self.heading(title) + table + "\n" + references)
 
     def table_3_2(self) -> None:
         self.scaling("2", "cn", thesis.TABLE_3_2)
