@@ -1,24 +1,30 @@
 # Two commands set up and run everything: `make train` and `make test`.
-# Each creates .venv when it is missing and installs the project into it.
+# Each creates .venv when it is missing and installs into it exactly what the lock names
+# (requirements.lock: versions and hashes), then the project itself with no dependencies
+# and no build isolation, so that no release of anything can change what gets installed.
 PYTHON ?= python3
 VENV := .venv
 BENCH_VENV := .venv-bench
+LOCK_VENV := .venv-lock
+UV_VERSION := 0.13.15
 
-$(VENV)/.installed: pyproject.toml
-	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
-	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV)/bin/python -m pip install --quiet -e '.[dev]'
+# The venv's own pip is the one bundled with the Python (ensurepip): not upgraded from the network.
+define install_locked
+	test -d $(1) || $(PYTHON) -m venv $(1)
+	$(1)/bin/python -m pip install --quiet --quiet --require-hashes -r $(2)
+	$(1)/bin/python -m pip install --quiet --quiet --no-deps --no-build-isolation -e .
 	touch $@
+endef
+
+$(VENV)/.installed: requirements.lock pyproject.toml
+	$(call install_locked,$(VENV),requirements.lock)
 
 # The peers pull torch; a separate environment keeps it out of the test environment.
-$(BENCH_VENV)/.installed: pyproject.toml
-	test -d $(BENCH_VENV) || $(PYTHON) -m venv $(BENCH_VENV)
-	$(BENCH_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(BENCH_VENV)/bin/python -m pip install --quiet torch==2.13.0
-	$(BENCH_VENV)/bin/python -m pip install --quiet -e '.[bench]'
-	touch $@
+# requirements-bench.lock pins torch 2.13.0+cpu, the CPU build that pip finds on the project's machines.
+$(BENCH_VENV)/.installed: requirements-bench.lock pyproject.toml
+	$(call install_locked,$(BENCH_VENV),requirements-bench.lock)
 
-.PHONY: install train demo test bench
+.PHONY: install train demo test bench lock
 install: $(VENV)/.installed
 
 # The main job: MADDPG on Cooperative Navigation with 3 agents, a few minutes on 2 cores
@@ -38,3 +44,16 @@ bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python benchmarks/env_throughput.py
 	$(BENCH_VENV)/bin/python benchmarks/train_throughput.py
 	$(BENCH_VENV)/bin/python benchmarks/memory_cost.py
+
+# Re-resolve both locks to the newest releases that pyproject.toml's ranges allow, for
+# CPython 3.11 on Linux x86_64 (the project's machines). Deliberate: review the diff, run
+# `make test` and `make bench`, and say in the commit what moved. The bench lock is
+# constrained by the test lock, so the packages they share have the same versions.
+# setuptools (the build backend) is locked too, since the project installs without isolation.
+lock:
+	test -x $(LOCK_VENV)/bin/uv || ($(PYTHON) -m venv $(LOCK_VENV) && $(LOCK_VENV)/bin/python -m pip install --quiet uv==$(UV_VERSION))
+	printf 'setuptools>=68\n' | $(LOCK_VENV)/bin/uv pip compile pyproject.toml - --extra dev \
+		--python-version 3.11 --generate-hashes --upgrade --quiet -o requirements.lock
+	printf 'setuptools>=68\n' | $(LOCK_VENV)/bin/uv pip compile pyproject.toml - --extra bench \
+		--constraint requirements.lock --find-links /opt/wheels \
+		--python-version 3.11 --generate-hashes --upgrade --quiet -o requirements-bench.lock

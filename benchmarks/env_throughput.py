@@ -14,7 +14,7 @@ after, each in a process of its own:
 - marljax vmap: the same environment, `jax.vmap` over its single-environment step;
 - JaxMARL `MPE_simple_spread_v3`: `jax.vmap` over B, `lax.scan` over steps, the same;
 - VMAS `simple_spread`: torch on the CPU, `num_envs = B`, reset when the episodes end;
-- mpe2 `simple_spread_v3`: numpy, one environment (its rate does not depend on B:
+- mpe2 `simple_spread_v4`: numpy, one environment (its rate does not depend on B:
   B environments would run one after another).
 
 Writes a markdown table with the ratios into benchmarks/results/env_throughput.md, and
@@ -105,9 +105,9 @@ def vmas_runner(batch: int, n_steps: int) -> Callable[[int], object]:
 
 
 def mpe2_runner(n_steps: int) -> Callable[[int], object]:
-    from mpe2 import simple_spread_v3
+    from mpe2 import simple_spread_v4
 
-    env = simple_spread_v3.parallel_env(N=N_AGENTS, max_cycles=EPISODE, continuous_actions=False)
+    env = simple_spread_v4.parallel_env(N=N_AGENTS, max_cycles=EPISODE, continuous_actions=False)
     env.reset(seed=0)
     actions = np.random.default_rng(0).integers(0, 5, (n_steps, N_AGENTS))
 
