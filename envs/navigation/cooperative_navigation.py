@@ -2,7 +2,8 @@
 
 N agents (size 0.15, colliding) and N landmarks (size 0.05, not colliding), all
 spawned uniformly in [-1, 1]^2; each agent should occupy a landmark while avoiding
-the others. This is `mpe2.simple_spread_v3` step for step (env-notes section 2):
+the others. This is `mpe2.simple_spread_v4` step for step (mpe2 1.2; the same step as 1.1's
+simple_spread_v3; env-notes section 2; tests/test_mpe2_parity.py):
 
 - observation of agent i: own velocity (2), own position (2), landmark positions
   relative to i (2N), other agents' positions relative to i (2(N-1)), the other
