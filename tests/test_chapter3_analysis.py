@@ -257,10 +257,26 @@ def test_communication_figure(tmp_path):
         analysis.communication_figure(tmp_path / "bad.png", vectors, phases[:-1], "bad")
 
 
+def test_choose_episode_takes_the_first_to_reach_the_last_phase():
+    phases = np.array([[0, 0, 1, 1], [0, 1, 2, 2], [0, 2, 1, 0], [0, 0, 0, 0]])  # Sync CN's phase may fall back
+    choice = analysis.choose_episode(phases, last=2)
+    assert (choice.episode, choice.phase, choice.count, choice.reaching_last) == (1, 2, 2, 2)
+    assert choice.describe() == "episode 2 of 4: the first to reach the last phase, 2 (2 of 4 do)"
+
+
+def test_choose_episode_falls_back_to_the_highest_phase_reached():
+    choice = analysis.choose_episode(np.array([[0, 0], [0, 1], [1, 1]]), last=2)
+    assert (choice.episode, choice.phase, choice.count, choice.reaching_last) == (1, 1, 2, 0)
+    assert "none reaches the last phase (2); the first to reach phase 1" in choice.describe()
+    unbounded = analysis.choose_episode(np.array([[0, 0], [0, 3], [1, 3]]), last=None)  # Waterworld: captures
+    assert (unbounded.episode, unbounded.phase, unbounded.count, unbounded.reaching_last) == (1, 3, 2, None)
+    assert "no last phase; the first to reach phase 3" in unbounded.describe()
+
+
 def test_seed_boxplot_and_memory_size_plot(tmp_path):
     rng = np.random.default_rng(3)
     returns = {seed: rng.normal(100, 10, size=50) for seed in (1, 2, 3)}
-    assert _is_png(analysis.seed_boxplot(tmp_path / "seeds.png", returns, 0.1267, "Swapping CN"))
+    assert _is_png(analysis.seed_boxplot(tmp_path / "seeds.png", returns, 0.1267, "Swapping CN", "reward, distance"))
     assert _is_png(analysis.seed_boxplot(tmp_path / "seeds_list.png", list(returns.values()), None, "Sequential CN"))
     sizes, means, stds = [400, 50, 100, 200], [90, 60, 80, 130], [20, 10, 15, 40]
     path = analysis.memory_size_plot(tmp_path / "memory.png", sizes, means, stds, "Swapping CN")

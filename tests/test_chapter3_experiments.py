@@ -6,7 +6,7 @@ import json
 import pytest
 
 from experiments.chapter3 import __main__ as chapter3
-from experiments.chapter3 import budgets, cells
+from experiments.chapter3 import budgets, cells, communication
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +28,14 @@ def test_the_tables_and_figures_are_written(results):
     ours = record["metrics"]["return"]
     assert f"{ours['mean']:.2f} ± {ours['std']:.2f} (129.63 ± 47.26)" in table
     assert record["episodes_per_seed"] * len(record["seeds"]) == budgets.get("smoke").final_episodes
-    assert "Variance explained" in (results / "figures.md").read_text()
+    figures = (results / "figures.md").read_text()
+    assert "Variance explained" in figures and "| Swapping CN | 2 | " in figures  # the traced episode's rule, its count
     assert "MANOVA p" in (results / "seeds.md").read_text()
+
+
+def test_the_last_phase_of_each_figure_environment():
+    made = [budgets.get("smoke").config(env, "maddpg").make_env() for env in chapter3.FIGURE_ENVS]
+    assert [communication.last_phase(env) for env in made] == [2, 2, 2, None]  # Sequential, Swapping, Sync CN, Waterworld
 
 
 def test_a_finished_cell_is_not_trained_again(results, monkeypatch):

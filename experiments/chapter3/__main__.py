@@ -33,6 +33,8 @@ from marljax.train import make_trainer
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter3"
 ENVS = tuple(thesis.ENV_METRICS)
 FIGURE_ENVS = ("sequential_cn", "swapping_cn", "sync_cn", "waterworld")
+FIGURE_CANDIDATES = 30  # episodes traced for figures 3.3, 3.4; `analysis.choose_episode` picks one
+SEED_STUDY_VARIABLES = "reward, distance travelled"  # the MANOVA's dependent variables, figures 3.5, 3.6
 ABLATIONS = {"no_context": {"memory_context": False}, "no_read": {"memory_read": False}, "no_write": {"memory_write": False}}
 CORRUPTION_STD = 1.0  # section 3.6.2: N(0, 1)
 
@@ -174,22 +176,33 @@ class Experiment:
     # --- figures -----------------------------------------------------------------------------
     def figures(self) -> None:
         lines = ["| Environment | Vector | Agent | Variance explained by PC1-3 |", "|---|---|---|---:|"]
+        choices = ["| Environment | Last phase | Episodes reaching it | Traced episode |", "|---|---|---:|---|"]
         for env in (e for e in FIGURE_ENVS if e in self.envs):
             record = self.cell(env, "md_maddpg")
             config, actors = cells.load_actors(self.out, record)
             trainer = make_trainer(config)
             actor = jax.tree.map(lambda x: x[0], actors)  # the first seed's policy
-            episode = communication.trace(trainer, actor, jax.random.key(2024))
+            episodes = communication.trace(trainer, actor, jax.random.key(2024), FIGURE_CANDIDATES)
+            last = communication.last_phase(trainer.env)
+            choice = analysis.choose_episode(episodes["phase"], last)
+            reaching = f"{choice.reaching_last} of {choice.candidates}"
+            last_text, reaching = ("none", "—") if last is None else (str(last), reaching)
+            choices.append(f"| {thesis.ENV_LABELS[env]} | {last_text} | {reaching} | {choice.describe()} |")
+            episode = jax.tree.map(lambda x: x[choice.episode], episodes)
             for vector, figure in (("write", "3_3"), ("read", "3_4")):
                 symbol = "m′" if vector == "write" else "r_i"
-                title = f"{thesis.ENV_LABELS[env]}: principal components of {symbol} ({self.budget.name})"
+                title = f"{thesis.ENV_LABELS[env]}: principal components of {symbol} ({self.budget.name})\n{choice.describe()}"
                 path = self.out / f"figure_{figure}_{env}.png"
                 ratios = analysis.communication_figure(path, episode[vector], episode["phase"], title)
                 for agent, ratio in enumerate(ratios):
                     lines.append(f"| {thesis.ENV_LABELS[env]} | {vector} | {agent + 1} | {float(np.sum(ratio)):.1%} |")
         text = self.heading("Figures 3.3 and 3.4: what MD-MADDPG's agents write and read")
-        text += "One episode of the first seed's greedy policy: figure_3_3_<env>.png (writes m′), figure_3_4_<env>.png"
-        text += " (reads r_i).\n"
+        text += (
+            f"The first seed's greedy policy plays {FIGURE_CANDIDATES} episodes; each figure shows the first of them that"
+            " reaches the task's last phase, or, where none does, the first that reaches the highest phase any of them"
+            " reaches (`analysis.choose_episode`): figure_3_3_<env>.png (writes m′), figure_3_4_<env>.png (reads r_i).\n\n"
+        )
+        text += "\n".join(choices) + "\n\n"
         text += "The thesis reports that three components explain over 80% of the variance in all cases.\n\n"
         self.write("figures.md", text + "\n".join(lines) + "\n")
 
@@ -211,10 +224,12 @@ class Experiment:
                 {seed: np.asarray(r) for seed, r in zip(record["seeds"], record["per_episode_return"])},
                 p_value,
                 f"MD-MADDPG, {thesis.ENV_LABELS[env]} ({self.budget.name})",
+                SEED_STUDY_VARIABLES,
             )
             lines.append(f"| {thesis.ENV_LABELS[env]} | {p_value:.4g} | {thesis.MANOVA_P_VALUES[env]} |")
         text = self.heading("Figures 3.5 and 3.6: seed sensitivity of MD-MADDPG")
-        text += f"{study.seeds} seeds; MANOVA (Wilks' lambda) over the per-episode (reward, distance travelled) of each seed.\n\n"
+        text += f"{study.seeds} seeds; MANOVA (Wilks' lambda) over the per-episode ({SEED_STUDY_VARIABLES}) of each seed;"
+        text += " the figures' boxes show the reward only.\n\n"
         self.write("seeds.md", text + "\n".join(lines) + "\n")
 
     def memory(self) -> None:
@@ -231,7 +246,7 @@ class Experiment:
             sizes,
             means,
             stds,
-            f"MD-MADDPG on Swapping CN: reward against memory size ({self.budget.name})",
+            f"MD-MADDPG on Swapping CN ({self.budget.name}):\nreward against memory size",
         )
         rows = "\n".join(f"| {s} | {m:.2f} ± {d:.2f} |" for s, m, d in zip(sizes, means, stds))
         text = self.heading("Figure 3.7: reward against memory size, Swapping CN")

@@ -8,6 +8,7 @@ nested dicts of ``(mean, std)`` and returns numbers, text or a PNG file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -197,6 +198,43 @@ def principal_components(x: np.ndarray, k: int = 3, fit: np.ndarray | None = Non
     return components, explained
 
 
+@dataclasses.dataclass(frozen=True)
+class EpisodeChoice:
+    """The episode `choose_episode` picked, and how many candidates reach its phase."""
+
+    episode: int  # index among the candidates
+    phase: int  # the phase it reaches: the task's last, or (fallback) the highest any reaches
+    count: int  # candidates reaching `phase`
+    candidates: int
+    last: int | None  # the task's last phase; None where it has none (Waterworld)
+
+    @property
+    def reaching_last(self) -> int | None:
+        """Candidates reaching the last phase (0 in the fallback); None without a last phase."""
+        if self.last is None:
+            return None
+        return self.count if self.phase >= self.last else 0
+
+    def describe(self) -> str:
+        """The rule and its outcome, for the figure's title and the results."""
+        chosen, share = f"episode {self.episode + 1} of {self.candidates}:", f"{self.count} of {self.candidates} do"
+        if self.reaching_last:
+            return f"{chosen} the first to reach the last phase, {self.last} ({share})"
+        none = "no last phase" if self.last is None else f"none reaches the last phase ({self.last})"
+        return f"{chosen} {none}; the first to reach phase {self.phase}, the highest reached ({share})"
+
+
+def choose_episode(phases: np.ndarray, last: int | None) -> EpisodeChoice:
+    """The episode figures 3.3 and 3.4 show, among candidates ``phases`` ``[E, T]``: the first
+    that reaches the task's ``last`` phase, so that the phase bar shows every phase the
+    memory is to be linked to. Where none does (or the task has no last phase, ``last``
+    None), the first that reaches the highest phase any of them reaches."""
+    reached = np.asarray(phases).max(axis=1)
+    target = last if last is not None and np.any(reached >= last) else int(reached.max())
+    hits = reached >= target
+    return EpisodeChoice(int(np.argmax(hits)), int(target), int(hits.sum()), len(reached), last)
+
+
 def _phase_colours(phases: np.ndarray) -> tuple[np.ndarray, ListedColormap, np.ndarray]:
     """Each distinct phase, in increasing order, a darker grey (light grey to black)."""
     values, index = np.unique(phases, return_inverse=True)
@@ -288,7 +326,7 @@ def communication_figure(
             fontsize=7,
             color="white" if grey < 0.5 else "black",
         )
-    figure.suptitle(title)
+    figure.suptitle(title, fontsize=10)
     if image is not None:
         # Spanning the phase bar too, so that every panel keeps the same time axis.
         figure.colorbar(image, ax=list(axes), fraction=0.03, pad=0.02, label="scaled PC (0 blue, 1 red)")
@@ -368,10 +406,13 @@ def seed_boxplot(
     returns_per_seed: Sequence[np.ndarray] | Mapping[Any, np.ndarray],
     p_value: float | None,
     title: str,
+    manova_variables: str = "reward",
 ) -> Path:
     """Figures 3.5 / 3.6: one box of evaluation rewards per seed (x the seed, y the reward),
-    the MANOVA p-value in the title. ``returns_per_seed`` is a sequence of 1-D arrays (seeds
-    labelled 0, 1, ...) or a mapping seed -> array. Writes a PNG and returns its path."""
+    the MANOVA p-value in the title, with the variables it was computed over
+    (``manova_variables``): they may be more than the reward plotted, and the title says so.
+    ``returns_per_seed`` is a sequence of 1-D arrays (seeds labelled 0, 1, ...) or a mapping
+    seed -> array. Writes a PNG and returns its path."""
     if isinstance(returns_per_seed, Mapping):
         labels = [str(seed) for seed in returns_per_seed]
         data = [np.asarray(v, dtype=float).ravel() for v in returns_per_seed.values()]
@@ -380,12 +421,14 @@ def seed_boxplot(
         labels = [str(i) for i in range(len(data))]
     if not data:
         raise ValueError("no seeds to plot")
-    figure, ax = plt.subplots(figsize=(max(4.0, 0.6 * len(data) + 2), 4))
+    figure, ax = plt.subplots(figsize=(max(5.0, 0.6 * len(data) + 2), 4.5))
     ax.boxplot(data)
     ax.set_xticks(range(1, len(data) + 1), labels)
     ax.set_xlabel("seed")
     ax.set_ylabel("reward")
-    ax.set_title(title if p_value is None else f"{title}\nMANOVA p-value = {p_value:.4g}")
+    if p_value is not None:
+        title += f"\nMANOVA over ({manova_variables}): p = {p_value:.4g}\n(the boxes show the reward only)"
+    ax.set_title(title, fontsize=10)
     ax.grid(axis="y", alpha=0.3)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
