@@ -1,6 +1,7 @@
 """The command line: `marljax train`, `marljax eval RUN_DIR`, `marljax list`.
 
 marljax train --env cn --algo maddpg --seeds 5 --total-steps 2000000
+marljax train --env cn --algo maddpg --logger tensorboard wandb
 marljax eval runs/cn_maddpg
 marljax list
 """
@@ -10,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import jax
 import tyro
@@ -44,6 +45,9 @@ class Train:
     """Start afresh, deleting an existing run folder of this name."""
     distributed: bool = False
     """Call jax.distributed.initialize() first, to spread the seeds over several hosts."""
+    logger: tuple[Literal["tensorboard", "wandb"], ...] = ()
+    """Also write every period's metrics, per seed and their mean, against transitions collected:
+    TensorBoard to <run>/tensorboard, Weights & Biases (offline) to <run>/wandb."""
 
     def __call__(self) -> None:
         if self.distributed:
@@ -68,7 +72,7 @@ class Train:
                 status = f"{rate} steps/s  {reward}"
                 progress.update(task, total=total, completed=done, status=status)
 
-            run(config, run_dir, overwrite=self.overwrite, on_period=on_period)
+            run(config, run_dir, overwrite=self.overwrite, on_period=on_period, loggers=self.logger)
         console.print((run_dir / "eval.md").read_text())
         console.print(f"curves: {run_dir / 'curves.png'}")
 

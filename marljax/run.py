@@ -6,6 +6,7 @@
     runs/<name>/curves.png        reward against training episodes, mean and band over seeds
     runs/<name>/eval.json, eval.md  the final evaluation, in the layout of table 3.1
     runs/<name>/episode.gif       an episode of the first seed's greedy policy
+    runs/<name>/tensorboard/, wandb/  with `loggers`: every period as it goes (loggers.py)
 
 Seeds run as one vmapped program, their axis sharded over the devices. Each chunk is
 one evaluation period, jitted once with the state donated; after each the metrics are
@@ -21,7 +22,7 @@ import dataclasses
 import functools
 import json
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ import envs
 from marljax import report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
+from marljax.loggers import check_loggers, open_loggers
 from marljax.sweep import seed_keys, seed_sharding
 from marljax.train import Trainer, make_trainer
 
@@ -101,10 +103,13 @@ def run(
     overwrite: bool = False,
     on_period: Callable[[int, int, dict], None] | None = None,
     stop_after: int | None = None,
+    loggers: Sequence[str] = (),
 ) -> RunResult:
     """Trains (or resumes) the run in `run_dir`, then evaluates it. `on_period(done, total,
-    metrics)` reports progress; `stop_after` ends early after that many periods (tests)."""
+    metrics)` reports progress; `stop_after` ends early after that many periods (tests);
+    `loggers` ("tensorboard", "wandb") also write every period, as it goes (loggers.py)."""
     trainer = make_trainer(config)  # every check before anything compiles
+    check_loggers(loggers)
     run_dir = Path(run_dir)
     _prepare_dir(run_dir, config, overwrite)
     init, advance, evaluate = _compiled(trainer, config.seeds)
@@ -117,24 +122,29 @@ def run(
     history = _read_history(run_dir, done)
     total = trainer.derived.n_periods
     seeds = list(range(config.seed, config.seed + config.seeds))
-    while done < total and (stop_after is None or done < stop_after):
-        state, metrics = advance(state)
-        metrics = {name: np.asarray(value)[:, 0] for name, value in jax.device_get(metrics).items()}
-        if not metrics["finite"].all():
-            bad = [seed for seed, ok in zip(seeds, metrics["finite"]) if not ok]
-            raise TrainingDiverged(
-                f"NaN or inf in losses or parameters during evaluation period {done + 1} of {total}"
-                f" (update rounds up to {int(np.max(np.asarray(state.updates)))}), seeds {bad};"
-                f" the last good checkpoint ({done} periods) is kept in {checkpointer.directory}"
-            )
-        done += 1
-        record = {"period": done, **{name: value.tolist() for name, value in metrics.items()}}
-        history.append(record)
-        with open(run_dir / "metrics.jsonl", "a") as log:
-            log.write(json.dumps(record) + "\n")
-        checkpointer.save(done, state)
-        if on_period is not None:
-            on_period(done, total, metrics)
+    logger = open_loggers(loggers, run_dir, config, history)
+    try:
+        while done < total and (stop_after is None or done < stop_after):
+            state, metrics = advance(state)
+            metrics = {name: np.asarray(value)[:, 0] for name, value in jax.device_get(metrics).items()}
+            if not metrics["finite"].all():
+                bad = [seed for seed, ok in zip(seeds, metrics["finite"]) if not ok]
+                raise TrainingDiverged(
+                    f"NaN or inf in losses or parameters during evaluation period {done + 1} of {total}"
+                    f" (update rounds up to {int(np.max(np.asarray(state.updates)))}), seeds {bad};"
+                    f" the last good checkpoint ({done} periods) is kept in {checkpointer.directory}"
+                )
+            done += 1
+            record = {"period": done, **{name: value.tolist() for name, value in metrics.items()}}
+            history.append(record)
+            with open(run_dir / "metrics.jsonl", "a") as log:
+                log.write(json.dumps(record) + "\n")
+            logger.write(record)
+            checkpointer.save(done, state)
+            if on_period is not None:
+                on_period(done, total, metrics)
+    finally:
+        logger.close()
     checkpointer.close()
     summary = {}
     if done == total:
