@@ -68,7 +68,7 @@ def offline(monkeypatch):
 
 
 def test_a_run_logs_every_period_once_after_a_kill(tiny, tmp_path, offline):
-    """Killed after period 2 was logged, before its checkpoint: the run restarts from period 1."""
+    """Killed after period 2 was logged, before its checkpoint: the run restarts after period 1."""
     config = dataclasses.replace(tiny, seeds=2)
     run_dir = tmp_path / "logged"
     run(config, run_dir, stop_after=1, loggers=("tensorboard", "wandb"))
@@ -76,7 +76,7 @@ def test_a_run_logs_every_period_once_after_a_kill(tiny, tmp_path, offline):
     orphan = {**first, "period": 2, "steps": [s + config.eval_every for s in first["steps"]], "eval_return": [9.0, 9.0]}
     with open(run_dir / "metrics.jsonl", "a") as log:
         log.write(json.dumps(orphan) + "\n")
-    writer = SummaryWriter(str(run_dir / "tensorboard"), filename_suffix=".killed")
+    writer = SummaryWriter(str(run_dir / "tensorboard"))  # the killed writer
     for tag, value in scalars(orphan, config).items():
         writer.add_scalar(tag, value, step(orphan))
     writer.close()
