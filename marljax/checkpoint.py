@@ -11,12 +11,14 @@ config is refused before anything is read.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
+from absl import logging as absl_logging
 
 
 def _is_key(x: Any) -> bool:
@@ -35,6 +37,24 @@ def _restored(tree: Any, like: Any) -> Any:
     return jax.tree.map(rewrap, tree, like)
 
 
+def _drop_late_reads(previous: Any) -> None:
+    """After a failed restore, orbax closes its event loop while tensorstore still has the
+    other arrays' reads in flight; as each finishes, its callback finds the loop closed and
+    Python prints `RuntimeError: Event loop is closed` (an unraisable exception, from no
+    frame of ours). Those reads are abandoned, so exactly that notice is dropped; every
+    other unraisable exception goes to the previous hook."""
+    if getattr(sys.unraisablehook, "drops_late_reads", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        error = unraisable.exc_value
+        if not (isinstance(error, RuntimeError) and str(error) == "Event loop is closed" and unraisable.object is None):
+            previous(unraisable)
+
+    hook.drops_late_reads = True
+    sys.unraisablehook = hook
+
+
 class Checkpointer:
     """Saves and restores train states under `directory`, keeping the newest `keep`."""
 
@@ -42,6 +62,7 @@ class Checkpointer:
         self.directory = Path(directory).absolute()
         options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True)
         self.manager = ocp.CheckpointManager(self.directory, options=options)
+        self.closed = False
 
     def latest_step(self) -> int | None:
         return self.manager.latest_step()
@@ -57,19 +78,33 @@ class Checkpointer:
         if step is None:
             raise ValueError(f"no checkpoint in {self.directory}")
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _savable(like))
+        _drop_late_reads(sys.unraisablehook)  # should this restore fail
+        verbosity = absl_logging.get_verbosity()
+        absl_logging.set_verbosity(absl_logging.FATAL)  # orbax logs what the error below says
         try:
             restored = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         except Exception as error:  # orbax raises many kinds; all mean the same to the user
+            earlier = [s for s in self.manager.all_steps() if s < step]
+            then = f"resumes from step {max(earlier)}" if earlier else "starts the run again"
             raise ValueError(
                 f"cannot read the checkpoint at {self.directory / str(step)}: it is damaged or was written by another"
-                f" config ({type(error).__name__}: {str(error)[:300]})"
+                f" config ({type(error).__name__}: {str(error)[:300]}); deleting that folder {then}"
             ) from error
+        finally:
+            absl_logging.set_verbosity(verbosity)
         shapes = [np.shape(x) for x in jax.tree.leaves(restored)]
         expected = [np.shape(x) for x in jax.tree.leaves(abstract)]
         if shapes != expected:
             raise ValueError(f"the checkpoint at {self.directory / str(step)} does not match this config's train state")
         return _restored(restored, like), step
 
-    def close(self) -> None:
+    def wait(self) -> None:
+        """Returns once every save started is on disk."""
         self.manager.wait_until_finished()
-        self.manager.close()
+
+    def close(self) -> None:
+        """Waits for the saves in flight, then stops orbax's threads; closing again does nothing."""
+        if not self.closed:
+            self.closed = True
+            self.manager.wait_until_finished()
+            self.manager.close()

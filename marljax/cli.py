@@ -8,6 +8,7 @@ marljax list
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from pathlib import Path
 from typing import Annotated
@@ -23,7 +24,7 @@ import envs
 from marljax import algorithms, report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
-from marljax.run import TrainingDiverged, load_config, run
+from marljax.run import RunInterrupted, TrainingDiverged, check_name, load_config, run
 from marljax.sweep import seed_keys
 from marljax.train import make_trainer
 
@@ -37,7 +38,7 @@ class Train:
 
     config: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes]
     name: str | None = None
-    """Run folder name under runs_dir (default: <env>_<algo>)."""
+    """Run folder name under runs_dir, one plain folder name (default: <env>_<algo>)."""
     runs_dir: Path = Path("runs")
     """Where run folders go."""
     overwrite: bool = False
@@ -49,7 +50,7 @@ class Train:
         if self.distributed:
             jax.distributed.initialize()
         config = self.config
-        run_dir = self.runs_dir / (self.name or f"{config.env}_{config.algo}")
+        run_dir = self.runs_dir / check_name(f"{config.env}_{config.algo}" if self.name is None else self.name)
         devices = len(jax.devices())
         console.print(f"[bold]{config.algo}[/] on [bold]{config.env}[/], {config.seeds} seed(s), {devices} device(s): {run_dir}")
         columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"), TimeRemainingColumn())
@@ -140,6 +141,9 @@ def main(args: list[str] | None = None) -> None:
         raise SystemExit(f"error: {error}") from None
     except TrainingDiverged as error:
         raise SystemExit(f"error: {error}") from None
+    except (RunInterrupted, KeyboardInterrupt) as error:  # Ctrl-C: the run says where it stopped
+        print(f"\n{error or 'stopped by Ctrl-C'}", file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":

@@ -13,7 +13,14 @@ chapter 3 networks: MADDPG actors of two hidden layers (512, 256), critics of th
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal
+import functools
+import math
+import numbers
+import types
+import typing
+from typing import Any, Literal
+
+import numpy as np
 
 import envs
 from envs.core.environment import is_integer
@@ -115,6 +122,16 @@ class TrainConfig:
     final_eval_episodes: int = 1000
     """Episodes of the evaluation after training (the thesis tables)."""
 
+    def __post_init__(self):
+        """Lists become tuples and numpy scalars Python numbers, so that a config equals the
+        one read back from its config.json; wrong types are left for `check_types`."""
+        for name, hint in _hints().items():
+            value = getattr(self, name)
+            if isinstance(value, list) and _origin(hint) is tuple:
+                object.__setattr__(self, name, tuple(value))
+            elif isinstance(value, np.generic) and _test(hint)[0](value):
+                object.__setattr__(self, name, value.item())
+
     def env_overrides(self) -> dict:
         """The overrides this config passes to `envs.make`."""
         overrides = {} if self.continuous is None else {"continuous": self.continuous}
@@ -139,9 +156,64 @@ class Derived:
     total_steps: int  # transitions collected in all, as run
 
 
-def _integer(name: str, value, minimum: int) -> None:
+@functools.cache
+def _hints() -> dict[str, Any]:
+    return typing.get_type_hints(TrainConfig)
+
+
+def _origin(hint: Any) -> Any:
+    origin = typing.get_origin(hint)
+    return typing.Union if origin is types.UnionType else origin
+
+
+def _test(hint: Any) -> tuple[typing.Callable[[Any], bool], str]:
+    """(does a value have this field type, what the type allows in words)."""
+    origin, args = _origin(hint), typing.get_args(hint)
+    if origin is typing.Union:  # X | None
+        (inner,) = [a for a in args if a is not type(None)]
+        test, allowed = _test(inner)
+        return (lambda v: v is None or test(v)), f"{allowed} or None"
+    if origin is Literal:
+        return (lambda v: isinstance(v, str) and v in args), " or ".join(map(repr, args))
+    if origin is tuple:
+        return (lambda v: isinstance(v, tuple) and all(_is_int(x) for x in v)), "a tuple of integers"
+    if hint is bool:
+        return (lambda v: isinstance(v, bool | np.bool_)), "True or False"
+    if hint is int:
+        return _is_int, "an integer"
+    if hint is float:
+        return _is_finite, "a finite number"
+    return (lambda v: isinstance(v, hint)), f"a {hint.__name__}"
+
+
+def _is_int(value: Any) -> bool:
+    return is_integer(value) and np.ndim(value) == 0
+
+
+def _is_finite(value: Any) -> bool:
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+    return real and math.isfinite(value)
+
+
+def check_types(config: TrainConfig) -> None:
+    """Every field holds its annotated type: numbers are real numbers (not bools or
+    strings) and floats finite; checked before any range check."""
+    for name, hint in _hints().items():
+        value = getattr(config, name)
+        test, allowed = _test(hint)
+        if not test(value):
+            raise ValueError(f"{name} must be {allowed}, got {value!r}")
+
+
+#: Counters and buffer indices are int32 (the train state's step counter, flashbax's indices).
+INT32_MAX = 2**31 - 1
+
+
+def _integer(name: str, value, minimum: int, maximum: int | None = None) -> None:
     if not is_integer(value) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be an integer in {minimum}..{maximum} (counted in int32), got {value!r}")
 
 
 def _multiple(name: str, value: int, of_name: str, of: int) -> None:
@@ -153,7 +225,7 @@ def derive(config: TrainConfig) -> Derived:
     """Checks the schedule and returns its sizes: collection in rounds of `update_every`
     transitions, a warm-up of `learning_starts`, then evaluations every `eval_every`."""
     for name in ("total_steps", "n_envs", "learning_starts", "buffer_size", "batch_size", "update_every"):
-        _integer(name, getattr(config, name), 1)
+        _integer(name, getattr(config, name), 1, INT32_MAX)
     for name in ("eval_every", "eval_episodes", "final_eval_episodes", "seeds"):
         _integer(name, getattr(config, name), 1)
     _integer("seed", config.seed, 0)

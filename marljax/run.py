@@ -12,23 +12,33 @@ one evaluation period, jitted once with the state donated; after each the metric
 checked (a NaN stops the run, naming the period and the seeds, before anything is
 saved, so the last good checkpoint stays) and a checkpoint is written. A run started
 again with the same config resumes from its latest checkpoint and ends exactly as an
-uninterrupted one (tested with SIGKILL).
+uninterrupted one (tested with SIGKILL and with Ctrl-C, which stops cleanly after
+finishing the checkpoint being written). A run holds its folder (`flock` on `.lock`,
+dropped by the kernel when the process ends, so a kill leaves no stale lock): a second
+run into the same folder is refused. A metrics line is written whole and flushed to disk
+before its checkpoint; a cut last line (a kill mid-write) is dropped on resume.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import functools
 import json
+import os
 import shutil
-from collections.abc import Callable
+import signal
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import jax
 import numpy as np
 
 import envs
+from envs.core.environment import is_integer
 from marljax import report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
@@ -38,6 +48,10 @@ from marljax.train import Trainer, make_trainer
 
 class TrainingDiverged(RuntimeError):
     """A loss or a parameter became NaN or infinite."""
+
+
+class RunInterrupted(Exception):
+    """Ctrl-C stopped the run cleanly; its message says where and how to resume."""
 
 
 @dataclasses.dataclass
@@ -68,10 +82,58 @@ def load_config(run_dir: Path) -> TrainConfig:
         raise ValueError(f"cannot read the run's config at {path}: {error}") from error
 
 
-def _prepare_dir(run_dir: Path, config: TrainConfig, overwrite: bool) -> None:
-    if overwrite and run_dir.exists():
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+def check_name(name: str) -> str:
+    """A run name is one plain folder name, so that the run stays under runs_dir."""
+    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name or "\0" in name:
+        raise ValueError(f"name must be a single folder name under runs_dir (no '/', not '.' or '..'), got {name!r}")
+    return name
+
+
+def _hold(run_dir: Path) -> IO:
+    """An exclusive lock on the run folder, held while the returned file is open; the kernel
+    drops it when the process ends, however it ends."""
+    handle = open(run_dir / ".lock", "a+")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        owner = handle.read().strip() or "unknown"
+        handle.close()
+        raise ValueError(
+            f"{run_dir} is in use by another run (process {owner}); wait for it to end, or choose another name"
+        ) from None
+    handle.truncate(0)
+    handle.write(f"{os.getpid()}\n")
+    handle.flush()
+    return handle
+
+
+def _prepare_dir(run_dir: Path, config: TrainConfig, overwrite: bool) -> IO:
+    """Creates (or checks) the run folder and locks it; returns the lock's file."""
+    for folder in (run_dir, *run_dir.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                what = "the run folder" if folder == run_dir else "runs_dir (or a folder above it)"
+                raise ValueError(f"{folder} is a file, but {what} must be a folder; choose another name or runs_dir")
+            break
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        lock = _hold(run_dir)
+    except OSError as error:
+        raise ValueError(f"cannot create or write the run folder {run_dir}: {error.strerror or error}") from None
+    try:
+        _write_config(run_dir, config, overwrite)
+    except BaseException:
+        lock.close()
+        raise
+    return lock
+
+
+def _write_config(run_dir: Path, config: TrainConfig, overwrite: bool) -> None:
+    if overwrite:
+        for entry in run_dir.iterdir():
+            if entry.name != ".lock":
+                shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
     path = run_dir / "config.json"
     if path.exists():
         previous = load_config(run_dir)
@@ -82,7 +144,10 @@ def _prepare_dir(run_dir: Path, config: TrainConfig, overwrite: bool) -> None:
                 " choose another name, or overwrite it"
             )
     else:
-        path.write_text(json.dumps(config_to_json(config), indent=2) + "\n")
+        try:
+            path.write_text(json.dumps(config_to_json(config), indent=2) + "\n")
+        except OSError as error:
+            raise ValueError(f"cannot write {path}: {error.strerror or error}") from None
 
 
 def _compiled(trainer: Trainer, n_seeds: int) -> tuple[Callable, Callable, Callable]:
@@ -106,56 +171,117 @@ def run(
     metrics)` reports progress; `stop_after` ends early after that many periods (tests)."""
     trainer = make_trainer(config)  # every check before anything compiles
     run_dir = Path(run_dir)
-    _prepare_dir(run_dir, config, overwrite)
-    init, advance, evaluate = _compiled(trainer, config.seeds)
-    keys = jax.device_put(seed_keys(config.seed, config.seeds), seed_sharding(config.seeds))
-    checkpointer = Checkpointer(run_dir / "checkpoints")
-    state = init(keys)
-    done = 0
-    if checkpointer.latest_step() is not None:
-        state, done = checkpointer.restore(state)
-    history = _read_history(run_dir, done)
-    total = trainer.derived.n_periods
-    seeds = list(range(config.seed, config.seed + config.seeds))
-    while done < total and (stop_after is None or done < stop_after):
-        state, metrics = advance(state)
-        metrics = {name: np.asarray(value)[:, 0] for name, value in jax.device_get(metrics).items()}
-        if not metrics["finite"].all():
-            bad = [seed for seed, ok in zip(seeds, metrics["finite"]) if not ok]
-            raise TrainingDiverged(
-                f"NaN or inf in losses or parameters during evaluation period {done + 1} of {total}"
-                f" (update rounds up to {int(np.max(np.asarray(state.updates)))}), seeds {bad};"
-                f" the last good checkpoint ({done} periods) is kept in {checkpointer.directory}"
-            )
-        done += 1
-        record = {"period": done, **{name: value.tolist() for name, value in metrics.items()}}
-        history.append(record)
-        with open(run_dir / "metrics.jsonl", "a") as log:
-            log.write(json.dumps(record) + "\n")
-        checkpointer.save(done, state)
-        if on_period is not None:
-            on_period(done, total, metrics)
-    checkpointer.close()
-    summary = {}
-    if done == total:
-        eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
-        per_episode = jax.device_get(evaluate(state, eval_keys))
-        summary = report.summarise(trainer.env, per_episode)
-        report.write_evaluation(run_dir, trainer.env, config.algo, summary, config.final_eval_episodes, seeds)
-        _plot(run_dir, config, history)
-        first_seed = jax.tree.map(lambda x: x[0], state.actor)
-        episode = envs.record_episode(trainer.env, jax.random.key(config.seed), trainer.greedy_policy(first_seed))
-        envs.save_gif(trainer.env, episode, run_dir / "episode.gif")
+    lock = _prepare_dir(run_dir, config, overwrite)
+    checkpointer, done, total = None, 0, trainer.derived.n_periods
+    try:
+        init, advance, evaluate = _compiled(trainer, config.seeds)
+        keys = jax.device_put(seed_keys(config.seed, config.seeds), seed_sharding(config.seeds))
+        checkpointer = Checkpointer(run_dir / "checkpoints")
+        state = init(keys)
+        if checkpointer.latest_step() is not None:
+            state, done = checkpointer.restore(state)
+        history = read_history(run_dir, done)
+        seeds = list(range(config.seed, config.seed + config.seeds))
+        while done < total and (stop_after is None or done < stop_after):
+            state, metrics = advance(state)
+            metrics = {name: np.asarray(value)[:, 0] for name, value in jax.device_get(metrics).items()}
+            if not metrics["finite"].all():
+                bad = [seed for seed, ok in zip(seeds, metrics["finite"]) if not ok]
+                kept = (
+                    f"the last good checkpoint (after period {done}) is kept in {checkpointer.directory}"
+                    if done
+                    else "no checkpoint was written yet; change the settings (e.g. lower learning rates) and start"
+                    " again with --overwrite or another name"
+                )
+                raise TrainingDiverged(
+                    f"NaN or inf in losses or parameters during evaluation period {done + 1} of {total}"
+                    f" (update rounds up to {int(np.max(np.asarray(state.updates)))}), seeds {bad}; {kept}"
+                )
+            done += 1
+            record = {"period": done, **{name: value.tolist() for name, value in metrics.items()}}
+            history.append(record)
+            with _deferred_interrupt():  # the log line and the checkpoint's start, whole
+                _append_line(run_dir / "metrics.jsonl", record)
+                checkpointer.save(done, state)
+            if on_period is not None:
+                on_period(done, total, metrics)
+        checkpointer.close()  # the last save is on disk before the results are written
+        summary = {}
+        if done == total:
+            eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
+            per_episode = jax.device_get(evaluate(state, eval_keys))
+            summary = report.summarise(trainer.env, per_episode)
+            report.write_evaluation(run_dir, trainer.env, config.algo, summary, config.final_eval_episodes, seeds)
+            _plot(run_dir, config, history)
+            first_seed = jax.tree.map(lambda x: x[0], state.actor)
+            episode = envs.record_episode(trainer.env, jax.random.key(config.seed), trainer.greedy_policy(first_seed))
+            envs.save_gif(trainer.env, episode, run_dir / "episode.gif")
+    except KeyboardInterrupt:
+        saved = None
+        if checkpointer is not None:
+            checkpointer.wait()  # the checkpoint being written is finished
+            saved = checkpointer.latest_step()
+        if saved is None:
+            where = "before the first evaluation period was saved; run the same command again to start it"
+        elif saved == total:
+            where = f"after all {total} evaluation periods (saved); run the same command again for the final evaluation"
+        else:
+            where = f"after evaluation period {saved} of {total} (saved in {checkpointer.directory / str(saved)});"
+            where += " run the same command again to resume from there"
+        raise RunInterrupted(f"stopped by Ctrl-C {where}") from None
+    finally:
+        if checkpointer is not None:
+            checkpointer.close()
+        lock.close()
     return RunResult(run_dir, state, history, summary)
 
 
-def _read_history(run_dir: Path, done: int) -> list[dict]:
+@contextlib.contextmanager
+def _deferred_interrupt() -> Iterator[None]:
+    """Ctrl-C during the block takes effect when it ends (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pending:
+        raise KeyboardInterrupt
+
+
+def _append_line(path: Path, record: dict) -> None:
+    """One line in one write, flushed to disk: a kill leaves at most a cut last line."""
+    with open(path, "a") as log:
+        log.write(json.dumps(record) + "\n")
+        log.flush()
+        os.fsync(log.fileno())
+
+
+def read_history(run_dir: Path, done: int) -> list[dict]:
     """The logged periods up to the restored checkpoint; later lines are dropped (their
-    periods run again) and the file rewritten to match."""
+    periods run again) and the file rewritten to match. An unreadable last line is what a
+    kill mid-write leaves, and is dropped; one before it is damage, refused."""
     path = run_dir / "metrics.jsonl"
     if not path.exists():
         return []
-    history = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    lines = [(number, line) for number, line in enumerate(path.read_text().splitlines(), 1) if line.strip()]
+    history = []
+    for number, line in lines:
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            record = None
+        if not (isinstance(record, dict) and is_integer(record.get("period"))):
+            if number == lines[-1][0]:
+                break
+            raise ValueError(
+                f"{path}, line {number}: not a metrics record ({line[:60]!r}); the log is damaged: repair that line,"
+                " or start again with --overwrite"
+            )
+        history.append(record)
     history = [record for record in history if record["period"] <= done]
     path.write_text("".join(json.dumps(record) + "\n" for record in history))
     return history

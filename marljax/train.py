@@ -31,6 +31,7 @@ Decisions where the thesis is silent:
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -38,13 +39,14 @@ import flashbax as fbx
 import jax
 import jax.numpy as jnp
 import optax
+import psutil
 from flax import struct
 
 import envs
 from envs.core.environment import is_integer
 from marljax import algorithms, losses
 from marljax.actions import ActionHead
-from marljax.config import Derived, TrainConfig, derive
+from marljax.config import Derived, TrainConfig, check_types, derive
 
 
 @struct.dataclass
@@ -122,13 +124,12 @@ def validate(config: TrainConfig) -> tuple[Any, algorithms.Algorithm, Derived]:
     """Every check that can fail before compilation: (environment, algorithm, sizes)."""
     if not isinstance(config, TrainConfig):
         raise ValueError(f"expected a TrainConfig, got {type(config).__name__}")
+    check_types(config)  # numbers are finite real numbers, tuples of integers, ...
     algorithm = algorithms.get(config.algo)
     env = config.make_env()  # unknown names and bad environment values fail here
     kind = "continuous" if env.continuous else "discrete"
     if kind not in algorithm.action_kinds:
         raise ValueError(f"{config.algo} supports {' and '.join(algorithm.action_kinds)} actions only; {config.env} is {kind}")
-    if config.noise not in ("ou", "gaussian"):
-        raise ValueError(f"noise must be 'ou' or 'gaussian', got {config.noise!r}")
     for name in ("lr_actor", "lr_critic", "tau", "gumbel_temperature"):
         value = getattr(config, name)
         if not value > 0:
@@ -156,6 +157,32 @@ def validate(config: TrainConfig) -> tuple[Any, algorithms.Algorithm, Derived]:
     return env, algorithm, derive(config)
 
 
+def available_memory(n_seeds: int) -> tuple[int, str]:
+    """Bytes free for the seeds' buffers, and where: the accelerators' memory (over the devices
+    the seeds are sharded on), or the host's available RAM on a CPU."""
+    devices = jax.devices()[: math.gcd(n_seeds, len(jax.devices()))]
+    stats = [device.memory_stats() for device in devices] if devices[0].platform != "cpu" else []
+    if stats and all(s and "bytes_limit" in s for s in stats):
+        free = sum(s["bytes_limit"] - s.get("bytes_in_use", 0) for s in stats)
+        return free, f"{len(devices)} {devices[0].device_kind} device(s)"
+    return psutil.virtual_memory().available, "this machine's RAM"
+
+
+def check_memory(config: TrainConfig, example: Any) -> int:
+    """The bytes the replay buffers need (buffer_size transitions shaped like `example`, per
+    seed); refuses a config whose buffers do not fit in the memory available now."""
+    per_transition = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(example))
+    needed = config.buffer_size * per_transition * config.seeds
+    available, where = available_memory(config.seeds)
+    if needed > available:
+        raise ValueError(
+            f"the replay buffers need {needed / 2**30:,.1f} GiB (buffer_size {config.buffer_size:,} x {per_transition:,}"
+            f" bytes per transition x {config.seeds} seed(s)), but {where} has {available / 2**30:,.1f} GiB available;"
+            " lower buffer_size or seeds"
+        )
+    return needed
+
+
 def _optimizer(learning_rate: jax.Array, clip: float) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(clip), optax.adam(learning_rate))
 
@@ -175,6 +202,22 @@ def make_trainer(config: TrainConfig) -> Trainer:
     n, action_size = env.n_agents, env.action_size
     networks = algorithm.build(n, env.obs_dim, action_size, config)
     head = ActionHead.from_config(config, action_size, env.continuous)
+
+    def example_transition(actor: Any, obs: jax.Array) -> Transition:
+        """What the buffer stores per transition, from one environment's observation."""
+        _, context, _ = networks.step(actor, obs, networks.init_carry())
+        return Transition(
+            obs=obs,
+            action=jnp.zeros((n, action_size)),
+            reward=jnp.zeros((n,)),
+            next_obs=obs,
+            terminated=jnp.zeros((), bool),
+            context=context,
+            next_carry=networks.init_carry(),
+        )
+
+    shapes = jax.eval_shape(lambda k: example_transition(networks.init(k)[0], jnp.zeros((n, env.obs_dim))), jax.random.key(0))
+    check_memory(config, shapes)  # traced only: nothing compiles
     buffer = fbx.make_item_buffer(
         max_length=config.buffer_size, min_length=config.batch_size, sample_batch_size=config.batch_size, add_batches=True
     )
@@ -348,16 +391,7 @@ def make_trainer(config: TrainConfig) -> Trainer:
         key, key_net, key_env = jax.random.split(key, 3)
         actor, critic = networks.init(key_net)
         obs, env_state = venv.reset(key_env)
-        _, example_context, _ = networks.step(actor, obs[0], networks.init_carry())
-        example = Transition(
-            obs=obs[0],
-            action=jnp.zeros((n, action_size)),
-            reward=jnp.zeros((n,)),
-            next_obs=obs[0],
-            terminated=jnp.zeros((), bool),
-            context=example_context,
-            next_carry=networks.init_carry(),
-        )
+        example = example_transition(actor, obs[0])
         state = TrainState(
             actor=actor,
             critic=critic,

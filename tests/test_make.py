@@ -34,12 +34,12 @@ def test_overrides_reach_the_default_params():
 @pytest.mark.parametrize(
     "name, setting, message",
     [
-        ("cn", {"n_agents": 0}, "n_agents must be an integer >= 1, got 0"),
-        ("cn", {"n_agents": -2}, "n_agents must be an integer >= 1"),
-        ("cn", {"n_agents": 2.5}, "n_agents must be an integer >= 1, got 2.5"),
+        ("cn", {"n_agents": 0}, r"n_agents must be an integer in 1\.\.32 \(.*\), got 0"),
+        ("cn", {"n_agents": -2}, "n_agents must be an integer in 1..32"),
+        ("cn", {"n_agents": 2.5}, r"n_agents must be an integer in 1\.\.32 \(.*\), got 2.5"),
         ("cn", {"n_agents": True}, "n_agents must be an integer"),
-        ("sync_cn", {"n_agents": 1}, "n_agents must be an integer >= 2"),
-        ("swapping_cn", {"n_agents": 1}, "n_agents must be an integer >= 2"),
+        ("sync_cn", {"n_agents": 1}, "n_agents must be an integer in 2..32"),
+        ("swapping_cn", {"n_agents": 1}, "n_agents must be an integer in 2..32"),
         ("cn", {"agent_size": -0.1}, "agent_size must be > 0"),
         ("cn", {"landmark_size": 0.0}, "landmark_size must be > 0"),
         ("po_cn", {"vision_radius": 0.0}, "vision_radius must be > 0"),
@@ -80,7 +80,7 @@ def test_vec_env_checks_its_batch():
         envs.VecEnv(envs.make("cn"), 0)
     vec = envs.VecEnv(envs.make("cn", n_agents=3), 4)
     _, state = vec.reset(jax.random.key(0))
-    with pytest.raises(ValueError, match=r"VecEnv actions must have shape \(4, 3\), got \(3, 4\)"):
+    with pytest.raises(ValueError, match=r"VecEnv actions must have shape \(4, 3\) \(integers in 0..4\), got \(3, 4\)"):
         vec.step(jax.random.key(0), state, jnp.zeros((3, 4), jnp.int32))
 
 

@@ -118,7 +118,7 @@ def test_continuous_actions_and_their_noise(tiny, noise):
         ({"lr_actor": 0.0}, "lr_actor must be > 0, got 0.0"),
         ({"lr_critic": -1e-3}, "lr_critic must be > 0"),
         ({"episode_length": 0}, r"max_steps \(episode length\) must be >= 1, got 0"),
-        ({"n_agents": 0}, "n_agents must be an integer >= 1"),
+        ({"n_agents": 0}, "n_agents must be an integer in 1..32"),
         ({"update_every": 105}, r"update_every \(105\) must be a multiple of n_envs \(10\)"),
         ({"learning_starts": 100, "batch_size": 128}, r"learning_starts \(100\) must be at least batch_size \(128\)"),
         ({"total_steps": 2_000}, "total_steps .* must exceed learning_starts"),

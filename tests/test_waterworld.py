@@ -325,8 +325,8 @@ def test_scene():
     "setting, message",
     [
         ({"continuous": False}, "actions are continuous only .* continuous must be True, got False"),
-        ({"n_agents": 0}, "n_agents must be an integer >= 1, got 0"),
-        ({"n_agents": 1.5}, "n_agents must be an integer >= 1"),
+        ({"n_agents": 0}, r"n_agents must be an integer in 1\.\.64 \(.*\), got 0"),
+        ({"n_agents": 1.5}, "n_agents must be an integer in 1..64"),
         ({"n_sensors": 0}, "n_sensors must be an integer >= 1, got 0"),
         ({"n_food": 0}, "n_food must be an integer >= 1"),
         ({"n_poison": -1}, "n_poison must be an integer >= 1"),

@@ -20,6 +20,13 @@ Parameter leaves are scalars, or `[*batch]` arrays for per-environment values; e
 broadcasts against trailing batch axes by the usual rules.
 
 Every state has a `time` field of shape `[*batch]`, and every params a `max_steps`.
+
+Arguments are checked in Python, at trace time (nothing is added to the compiled
+step): the key, the params and the state must be of this environment's types, and
+actions arrays of its action shape and dtype. Values are checked only where they are
+concrete: NaN or infinite continuous actions given eagerly (outside jit) are refused;
+under jit they are not checked (a check would cost every step), and the learners
+cannot produce them except by diverging, which their NaN check catches.
 """
 
 from __future__ import annotations
@@ -79,6 +86,8 @@ class Environment(abc.ABC):
     table_metrics: ClassVar[tuple[str, ...]]  # the rows of the thesis's results tables, after the reward
     action_kinds: ClassVar[tuple[str, ...]] = ("discrete", "continuous")  # what `continuous` may choose
     params_type: ClassVar[type]  # the params dataclass
+    state_type: ClassVar[type]  # the state dataclass
+    max_agents: ClassVar[int | None] = None  # see each environment's docstring for why
     param_defaults: ClassVar[dict] = {}  # where this environment's defaults differ from params_type's
     n_agents: int
     continuous: bool
@@ -123,26 +132,49 @@ class Environment(abc.ABC):
 
     def resolve(self, params: Any) -> Any:
         """`params`, or this instance's defaults when None."""
-        return self.default_params if params is None else params
+        if params is None:
+            return self.default_params
+        if not isinstance(params, self.params_type):
+            raise ValueError(f"{self.name}: params must be a {self.params_type.__name__} or None, got {type(params).__name__}")
+        return params
 
     def step(self, key: jax.Array, state: Any, actions: jax.Array, params: Any = None) -> tuple:
         """Advances the environment(s) one step; done = terminated | time limit reached.
         Discrete actions outside 0..4 act as the no-op (values are not checked under jit)."""
         params = self.resolve(params)
+        check_key(self.name, key)
+        self.check_state(state)
         self.check_actions(actions, state.time.shape)
         obs, state, reward, terminated, info = self.step_env(key, state, actions, params)
         truncated = (state.time >= params.max_steps) & ~terminated
         info = {**info, "terminated": terminated, "truncated": truncated}
         return obs, state, reward, terminated | truncated, info
 
-    def check_actions(self, actions: jax.Array, batch_shape: tuple[int, ...] = ()) -> None:
-        """Shapes are static, so a wrong action shape fails at trace time with this message."""
-        expected = self.action_shape + tuple(batch_shape)
+    def check_state(self, state: Any) -> None:
+        """A state of this environment's type (shapes are checked with the actions)."""
+        if not isinstance(state, self.state_type):
+            raise ValueError(
+                f"{self.name}: state must be a {self.state_type.__name__} from this environment's reset,"
+                f" got {type(state).__name__}"
+            )
+
+    def check_actions(self, actions: jax.Array, batch_shape: tuple[int, ...] = (), batch_first: bool = False) -> None:
+        """Shapes and dtypes are static, so wrong ones fail at trace time with this message;
+        concrete (eager) continuous actions must also be finite. `batch_first`: VecEnv's layout."""
+        batch_shape = tuple(batch_shape)
+        expected = batch_shape + self.action_shape if batch_first else self.action_shape + batch_shape
+        kind = "continuous forces in [-1, 1]" if self.continuous else "integers in 0..4"
+        what = f"{self.name}: {'VecEnv ' if batch_first else ''}actions"
+        if not isinstance(actions, jax.Array | np.ndarray):
+            raise ValueError(f"{what} must be an array of shape {expected} ({kind}), got {type(actions).__name__}")
         if tuple(actions.shape) != expected:
-            kind = "continuous forces in [-1, 1]" if self.continuous else "integers in 0..4"
-            raise ValueError(f"{self.name}: actions must have shape {expected} ({kind}), got {tuple(actions.shape)}")
+            raise ValueError(f"{what} must have shape {expected} ({kind}), got {tuple(actions.shape)}")
         if not self.continuous and not jnp.issubdtype(actions.dtype, jnp.integer):
             raise ValueError(f"{self.name}: discrete actions must be integers in 0..4, got dtype {actions.dtype}")
+        if self.continuous and not jnp.issubdtype(actions.dtype, jnp.floating):
+            raise ValueError(f"{self.name}: continuous actions must be floats in [-1, 1], got dtype {actions.dtype}")
+        if self.continuous and not isinstance(actions, jax.core.Tracer) and not np.all(np.isfinite(actions)):
+            raise ValueError(f"{self.name}: continuous actions must be finite, got NaN or inf")
 
     def sample_actions(self, key: jax.Array, batch_shape: tuple[int, ...] = ()) -> jax.Array:
         """Uniformly random actions, the random policy of the tests and benchmarks."""
@@ -157,6 +189,25 @@ def check(ok: Any, message: str) -> None:
     For concrete values, outside jit."""
     if not np.all(ok):
         raise ValueError(message)
+
+
+def check_key(name: str, key: Any) -> None:
+    """A JAX PRNG key: typed (`jax.random.key`) or raw uint32 data (`jax.random.PRNGKey`)."""
+    dtype = getattr(key, "dtype", None)
+    typed = dtype is not None and jnp.issubdtype(dtype, jax.dtypes.prng_key)
+    if not (typed or (dtype == jnp.uint32 and np.shape(key)[-1:] == (2,))):
+        raise ValueError(f"{name}: key must be a JAX PRNG key (jax.random.key(seed)), got {type(key).__name__} {key!r:.60}")
+
+
+def check_count(name: str, field: str, value: Any, minimum: int, maximum: int | None = None, why: str = "") -> int:
+    """`value` as a plain int (it decides shapes) if it is an integer in minimum..maximum."""
+    if maximum is None:
+        allowed = f">= {minimum}"
+    else:
+        allowed = f"in {minimum}..{maximum}" + (f" ({why})" if why else "")
+    ok = is_integer(value) and np.ndim(value) == 0 and minimum <= value and (maximum is None or value <= maximum)
+    check(ok, f"{name}: {field} must be an integer {allowed}, got {value!r}")
+    return int(value)
 
 
 def is_integer(value: Any) -> bool:

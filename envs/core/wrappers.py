@@ -110,11 +110,10 @@ class VecEnv:
         return _batch_first(obs), state
 
     def step(self, key: jax.Array, state: Any, actions: jax.Array, params: Any = None) -> tuple:
+        self.env.check_state(state)
         if tuple(state.time.shape) != (self.n_envs,):
             raise ValueError(f"{self.env.name}: VecEnv of {self.n_envs} environments got a state of {state.time.shape} ones")
-        expected = (self.n_envs,) + self.env.action_shape
-        if tuple(actions.shape) != expected:
-            raise ValueError(f"{self.env.name}: VecEnv actions must have shape {expected}, got {tuple(actions.shape)}")
+        self.env.check_actions(actions, (self.n_envs,), batch_first=True)
         obs, state, reward, done, info = self.env.step(key, state, jnp.moveaxis(actions, 0, -1), params)
         return _batch_first(obs), state, _batch_first(reward), done, jax.tree.map(_batch_first, info)
 

@@ -47,7 +47,7 @@ import numpy as np
 from flax import struct
 
 from envs.core import particles
-from envs.core.environment import Circle, Environment, Metric, Scene, check, check_fields, is_integer
+from envs.core.environment import Circle, Environment, Metric, Scene, check, check_count, check_fields, check_key
 from envs.navigation import scripted
 
 #: Agents in blues and purples, one colour each (cycled), so that a GIF shows who goes where.
@@ -128,17 +128,20 @@ class CooperativeNavigation(Environment):
     metrics: ClassVar = NAVIGATION_METRICS
     table_metrics: ClassVar[tuple[str, ...]] = ("distance", "collisions")  # table 3.1
     params_type: ClassVar[type] = NavigationParams
+    state_type: ClassVar[type] = NavigationState
     param_defaults: ClassVar[dict] = {}  # where this task's defaults differ from params_type's
     min_agents: ClassVar[int] = 1
+    #: Pair interactions are sums of unrolled slices (fast to run, slow to compile): on the
+    #: 2-core CPU the step of 10 environments compiled in 3 s at N = 8, 16 s at 32 and 157 s
+    #: at 64, and a training run compiles it several times; 32 keeps that within a minute or two.
+    max_agents: ClassVar[int] = 32
     task_obs_dim: ClassVar[int] = 0
     spread_landmarks: ClassVar[bool] = False  # mpe2's spawn: landmarks may fall on top of each other
 
     def __post_init__(self):
-        check(
-            is_integer(self.n_agents) and np.ndim(self.n_agents) == 0 and self.n_agents >= self.min_agents,
-            f"{self.name}: n_agents must be an integer >= {self.min_agents}, got {self.n_agents!r}",
-        )
-        object.__setattr__(self, "n_agents", int(self.n_agents))  # a plain int: it decides shapes
+        why = "the N (N - 1) / 2 pair interactions are unrolled: compile time grows as N^2"
+        n_agents = check_count(self.name, "n_agents", self.n_agents, self.min_agents, self.max_agents, why)
+        object.__setattr__(self, "n_agents", n_agents)  # a plain int: it decides shapes
         check(isinstance(self.continuous, bool), f"{self.name}: continuous must be True or False, got {self.continuous!r}")
         self.validate(self.default_params)
 
@@ -176,6 +179,7 @@ class CooperativeNavigation(Environment):
     # --- dynamics -----------------------------------------------------------------------
     def reset(self, key: jax.Array, params: NavigationParams | None = None, batch_shape: tuple[int, ...] = ()) -> tuple:
         params = self.resolve(params)
+        check_key(self.name, key)
         batch_shape = tuple(batch_shape)
         # One draw for everything: each random call is a loop of its own on the CPU.
         candidates = SPREAD_CANDIDATES if self.spread_landmarks else 1

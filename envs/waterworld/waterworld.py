@@ -83,7 +83,7 @@ import numpy as np
 from flax import struct
 
 from envs.core import particles
-from envs.core.environment import Circle, Environment, Metric, Scene, check, check_fields, is_integer
+from envs.core.environment import Circle, Environment, Metric, Scene, check, check_count, check_fields, check_key
 from envs.navigation.cooperative_navigation import AGENT_COLORS
 from envs.waterworld import scripted
 
@@ -197,16 +197,18 @@ class Waterworld(Environment):
     metrics: ClassVar = WATERWORLD_METRICS
     table_metrics: ClassVar[tuple[str, ...]] = ("food", "poison")  # table 3.1
     params_type: ClassVar[type] = WaterworldParams
+    state_type: ClassVar[type] = WaterworldState
     param_defaults: ClassVar[dict] = {}
+    #: The step is vectorised over pursuers (it compiled in under 5 s at 128), but the
+    #: scripted policy unrolls one team per pursuer and the learners' centralised critics
+    #: grow as N^2 (N critics of N observations of 242); 64 is a bound, not a measured limit.
+    max_agents: ClassVar[int] = 64
 
     def __post_init__(self):
         for field in ("n_agents", "n_food", "n_poison", "n_sensors"):
-            value = getattr(self, field)
-            check(
-                is_integer(value) and np.ndim(value) == 0 and value >= 1,
-                f"{self.name}: {field} must be an integer >= 1, got {value!r}",
-            )
-            object.__setattr__(self, field, int(value))  # plain ints: they decide shapes
+            maximum, why = (self.max_agents, "the scripted policy unrolls a loop over pursuers") if field == "n_agents" else (None, "")
+            value = check_count(self.name, field, getattr(self, field), 1, maximum, why)
+            object.__setattr__(self, field, value)  # plain ints: they decide shapes
         check(
             isinstance(self.continuous, bool | np.bool_) and bool(self.continuous),
             f"{self.name}: actions are continuous only (a 2-D thrust in [-1, 1] per pursuer, as in PettingZoo);"
@@ -257,6 +259,7 @@ class Waterworld(Environment):
     # would be dispatched one by one, 8 s for a first reset; so each is one compiled function,
     # cached on the static configuration (under an outer jit it is inlined as usual).
     def reset(self, key: jax.Array, params: WaterworldParams | None = None, batch_shape: tuple[int, ...] = ()) -> tuple:
+        check_key(self.name, key)
         return _compiled_reset(self.static(), key, self.resolve(params), tuple(batch_shape))
 
     def step_env(self, key: jax.Array, state: WaterworldState, actions: jax.Array, params: WaterworldParams) -> tuple:
