@@ -110,13 +110,13 @@ def _hold(run_dir: Path) -> IO:
 
 def _prepare_dir(run_dir: Path, config: TrainConfig, overwrite: bool) -> IO:
     """Creates (or checks) the run folder and locks it; returns the lock's file."""
-    for folder in (run_dir, *run_dir.parents):
-        if folder.exists():
-            if not folder.is_dir():
-                what = "the run folder" if folder == run_dir else "runs_dir (or a folder above it)"
-                raise ValueError(f"{folder} is a file, but {what} must be a folder; choose another name or runs_dir")
-            break
     try:
+        for folder in (run_dir, *run_dir.parents):
+            if folder.exists():
+                if not folder.is_dir():
+                    what = "the run folder" if folder == run_dir else "runs_dir (or a folder above it)"
+                    raise ValueError(f"{folder} is a file, but {what} must be a folder; choose another name or runs_dir")
+                break
         run_dir.mkdir(parents=True, exist_ok=True)
         lock = _hold(run_dir)
     except OSError as error:

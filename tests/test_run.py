@@ -93,19 +93,25 @@ def test_resuming_with_another_config_is_refused(finished, tmp_path):
         run(dataclasses.replace(config, lr_actor=3e-4), tmp_path / "copy")
 
 
-def test_a_damaged_checkpoint_is_refused_clearly(finished, tmp_path):
+def test_a_damaged_checkpoint_is_refused_clearly(finished, tmp_path, monkeypatch):
+    """Its array data damaged: one clear error, saying what deleting it does, and nothing else
+    printed (orbax's abandoned reads used to print `RuntimeError: Event loop is closed`)."""
     config, whole = finished
     shutil.copytree(whole.run_dir, tmp_path / "damaged")
     for path in (tmp_path / "damaged" / "checkpoints" / "2").rglob("*"):
-        if path.is_file() and path.stat().st_size > 0:
+        if path.is_file() and path.stat().st_size > 0 and path.parent.name == "d":
             path.write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match="cannot read the checkpoint"):
+    printed = []
+    monkeypatch.setattr(sys, "unraisablehook", printed.append)
+    with pytest.raises(ValueError, match="cannot read the checkpoint .*; deleting that folder resumes from step 1"):
         run(config, tmp_path / "damaged")
+    time.sleep(0.5)  # the abandoned reads finish
+    assert printed == []
 
 
 def test_divergence_stops_the_run_and_saves_nothing_bad(tiny, tmp_path):
     config = dataclasses.replace(tiny, lr_critic=1e30, lr_actor=1e30)
-    with pytest.raises(TrainingDiverged, match=r"NaN or inf .* evaluation period 1 of 2 .* seeds \[0\]"):
+    with pytest.raises(TrainingDiverged, match=r"NaN or inf .* evaluation period 1 of 2 .* seeds \[0\]; no checkpoint was"):
         run(config, tmp_path / "nan")
     assert Checkpointer(tmp_path / "nan" / "checkpoints").latest_step() is None
 
