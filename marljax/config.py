@@ -45,7 +45,8 @@ class TrainConfig:
     seed: int = 0
     """Seed of the first run; a sweep uses seed, seed + 1, ..."""
     seeds: int = 1
-    """Number of seeds, trained together as one vmapped program."""
+    """Number of seeds, trained together as one vmapped program (no fixed maximum: their replay
+    buffers must fit in the memory available, which is checked before compiling)."""
     total_steps: int = 6_000_000
     """Environment transitions collected in all (60,000 episodes of 100 steps)."""
     n_envs: int = 10
@@ -127,8 +128,8 @@ class TrainConfig:
         one read back from its config.json; wrong types are left for `check_types`."""
         for name, hint in _hints().items():
             value = getattr(self, name)
-            if isinstance(value, list) and _origin(hint) is tuple:
-                object.__setattr__(self, name, tuple(value))
+            if isinstance(value, list | tuple) and _origin(hint) is tuple:
+                object.__setattr__(self, name, tuple(x.item() if isinstance(x, np.generic) else x for x in value))
             elif isinstance(value, np.generic) and _test(hint)[0](value):
                 object.__setattr__(self, name, value.item())
 
@@ -183,7 +184,7 @@ def _test(hint: Any) -> tuple[typing.Callable[[Any], bool], str]:
         return _is_int, "an integer"
     if hint is float:
         return _is_finite, "a finite number"
-    return (lambda v: isinstance(v, hint)), f"a {hint.__name__}"
+    return (lambda v: isinstance(v, hint)), "a string" if hint is str else f"a {hint.__name__}"
 
 
 def _is_int(value: Any) -> bool:

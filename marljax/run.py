@@ -50,7 +50,7 @@ class TrainingDiverged(RuntimeError):
     """A loss or a parameter became NaN or infinite."""
 
 
-class RunInterrupted(Exception):
+class RunInterrupted(KeyboardInterrupt):
     """Ctrl-C stopped the run cleanly; its message says where and how to resume."""
 
 
@@ -108,7 +108,7 @@ def _hold(run_dir: Path) -> IO:
     return handle
 
 
-def _prepare_dir(run_dir: Path, config: TrainConfig, overwrite: bool) -> IO:
+def _prepare_dir(run_dir: Path, config: TrainConfig, overwrite: bool) -> IO | None:
     """Creates (or checks) the run folder and locks it; returns the lock's file."""
     try:
         for folder in (run_dir, *run_dir.parents):
@@ -118,13 +118,14 @@ def _prepare_dir(run_dir: Path, config: TrainConfig, overwrite: bool) -> IO:
                     raise ValueError(f"{folder} is a file, but {what} must be a folder; choose another name or runs_dir")
                 break
         run_dir.mkdir(parents=True, exist_ok=True)
-        lock = _hold(run_dir)
+        lock = _hold(run_dir) if jax.process_index() == 0 else None  # several hosts: the first holds it
     except OSError as error:
         raise ValueError(f"cannot create or write the run folder {run_dir}: {error.strerror or error}") from None
     try:
         _write_config(run_dir, config, overwrite)
     except BaseException:
-        lock.close()
+        if lock is not None:
+            lock.close()
         raise
     return lock
 
@@ -232,7 +233,8 @@ def run(
     finally:
         if checkpointer is not None:
             checkpointer.close()
-        lock.close()
+        if lock is not None:
+            lock.close()
     return RunResult(run_dir, state, history, summary)
 
 
