@@ -240,12 +240,14 @@ def run(
 
 @contextlib.contextmanager
 def _deferred_interrupt() -> Iterator[None]:
-    """Ctrl-C during the block takes effect when it ends (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
+    """Ctrl-C during the block takes effect when it ends (in the main thread, where Python
+    handles SIGINT)."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or previous is None:
         yield
         return
     pending = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
     try:
         yield
     finally:

@@ -208,6 +208,16 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
     assert log.read_text() == before
 
 
+def test_ctrl_c_while_a_checkpoint_starts_waits_for_it():
+    finished = []
+    with pytest.raises(KeyboardInterrupt):
+        with run_module._deferred_interrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)  # the signal is handled here, by the deferring handler
+            finished.append(True)
+    assert finished == [True] and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 # --- 9. the environment API's argument types ------------------------------------------------
 @pytest.fixture(scope="module")
 def cn_and_state():
@@ -221,7 +231,7 @@ def test_env_step_says_what_it_expected(cn_and_state):
     with pytest.raises(ValueError, match=r"cn: actions must be an array of shape \(3,\) \(integers in 0..4\), got list"):
         env.step(key, state, [0, 1, 2])
     _, other = envs.make("waterworld").reset(key)
-    with pytest.raises(ValueError, match="cn: state must be a NavigationState from this environment's reset, got WaterworldState"):
+    with pytest.raises(ValueError, match="cn: state must be a NavigationState from this environment's reset, got Waterworld"):
         env.step(key, other, env.sample_actions(key))
     with pytest.raises(ValueError, match="cn: state must be a NavigationState .* got dict"):
         jax.jit(env.step)(key, {"time": 0}, env.sample_actions(key))

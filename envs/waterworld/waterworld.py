@@ -206,8 +206,8 @@ class Waterworld(Environment):
 
     def __post_init__(self):
         for field in ("n_agents", "n_food", "n_poison", "n_sensors"):
-            maximum, why = (self.max_agents, "the scripted policy unrolls a loop over pursuers") if field == "n_agents" else (None, "")
-            value = check_count(self.name, field, getattr(self, field), 1, maximum, why)
+            limit = (self.max_agents, "the scripted policy unrolls a loop over pursuers") if field == "n_agents" else (None, "")
+            value = check_count(self.name, field, getattr(self, field), 1, *limit)
             object.__setattr__(self, field, value)  # plain ints: they decide shapes
         check(
             isinstance(self.continuous, bool | np.bool_) and bool(self.continuous),
