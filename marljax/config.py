@@ -3,11 +3,13 @@
 Defaults follow the thesis (sections 3.4.2 and 4.3.2): Adam with learning rates 1e-3
 (critic) and 1e-4 (policy), discount 0.95, a replay buffer of 10^6 transitions,
 batches of 1,024, one update round every 100 collected samples, soft target updates
-with tau 0.01, gradient norms clipped at 0.5, Ornstein-Uhlenbeck noise (theta 0.15,
+with tau 0.01, Ornstein-Uhlenbeck noise (theta 0.15,
 sigma 0.3) for continuous actions and Gumbel-Softmax for discrete ones, and the
 chapter 3 networks: MADDPG actors of two hidden layers (512, 256), critics of three
 (1024, 512, 256), and MD-MADDPG's encoder of one layer (512), action selector of one
 (256) and M = H = E = 200. The thesis schedule is 60,000 episodes of 100 steps.
+Clipping gradient norms at 0.5 is the project's choice: neither section mentions
+clipping, and openai/maddpg clips them at 0.5.
 """
 
 from __future__ import annotations
@@ -51,6 +53,11 @@ class TrainConfig:
     """Transitions per sampled minibatch."""
     update_every: int = 100
     """Transitions collected between update rounds."""
+    updates_per_round: int = 1
+    """Update rounds run back to back after each collection of updates_per_round x
+    update_every transitions (the same update-to-data ratio, in chunks). 1 is the thesis's
+    schedule, one round every update_every transitions; 60 with 60 environments is the
+    chunked schedule of torch learners such as BenchMARL (6,000 frames, then 60 rounds)."""
 
     lr_actor: float = 1e-4
     """Adam learning rate of the policies."""
@@ -61,7 +68,7 @@ class TrainConfig:
     tau: float = 0.01
     """Soft target update rate."""
     grad_clip: float = 0.5
-    """Global gradient norm clip, per agent's network."""
+    """Global gradient norm clip, per agent's network (the project's choice: openai/maddpg's 0.5)."""
     actor_reg: float = 1e-3
     """Weight of the squared actor pre-activations in the policy loss (openai/maddpg)."""
 
@@ -132,9 +139,9 @@ class TrainConfig:
 class Derived:
     """Sizes that follow from a config (`derive`)."""
 
-    steps_per_update: int  # vectorised env steps between update rounds
+    steps_per_collection: int  # vectorised env steps of a collection, before updates_per_round update rounds
     warmup_steps: int  # vectorised env steps before the first update
-    updates_per_period: int  # update rounds between evaluations
+    collections_per_period: int  # collections (each followed by its update rounds) between evaluations
     n_periods: int  # evaluations during training
     total_steps: int  # transitions collected in all, as run
 
@@ -150,16 +157,22 @@ def _multiple(name: str, value: int, of_name: str, of: int) -> None:
 
 
 def derive(config: TrainConfig) -> Derived:
-    """Checks the schedule and returns its sizes: collection in rounds of `update_every`
-    transitions, a warm-up of `learning_starts`, then evaluations every `eval_every`."""
+    """Checks the schedule and returns its sizes: collections of `updates_per_round` x
+    `update_every` transitions, each followed by `updates_per_round` update rounds, after a
+    warm-up of `learning_starts`; evaluations every `eval_every`."""
     for name in ("total_steps", "n_envs", "learning_starts", "buffer_size", "batch_size", "update_every"):
         _integer(name, getattr(config, name), 1)
     for name in ("eval_every", "eval_episodes", "final_eval_episodes", "seeds"):
         _integer(name, getattr(config, name), 1)
     _integer("seed", config.seed, 0)
-    _multiple("update_every", config.update_every, "n_envs", config.n_envs)
-    _multiple("learning_starts", config.learning_starts, "update_every", config.update_every)
-    _multiple("eval_every", config.eval_every, "update_every", config.update_every)
+    _integer("updates_per_round", config.updates_per_round, 1)
+    collection = config.updates_per_round * config.update_every
+    collection_name = "update_every"
+    if config.updates_per_round > 1:
+        collection_name = f"updates_per_round x update_every = {config.updates_per_round} x {config.update_every}"
+    _multiple(collection_name, collection, "n_envs", config.n_envs)
+    _multiple("learning_starts", config.learning_starts, collection_name, collection)
+    _multiple("eval_every", config.eval_every, collection_name, collection)
     if config.batch_size > config.buffer_size:
         raise ValueError(f"batch_size ({config.batch_size}) must not exceed buffer_size ({config.buffer_size})")
     if config.batch_size > config.learning_starts:
@@ -175,9 +188,9 @@ def derive(config: TrainConfig) -> Derived:
         )
     _multiple("total_steps - learning_starts", training, "eval_every", config.eval_every)
     return Derived(
-        steps_per_update=config.update_every // config.n_envs,
+        steps_per_collection=collection // config.n_envs,
         warmup_steps=config.learning_starts // config.n_envs,
-        updates_per_period=config.eval_every // config.update_every,
+        collections_per_period=config.eval_every // collection,
         n_periods=training // config.eval_every,
         total_steps=config.total_steps,
     )

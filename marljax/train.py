@@ -8,13 +8,17 @@ A run is the thesis's loop (section 3.4.2, Algorithm 1): B parallel environments
 collect `update_every` transitions into the replay buffer (with what the actors carry
 between steps, e.g. MD-MADDPG's memory, and what they read), then one update round
 trains every agent's critic and actor on a minibatch and moves the targets by `tau`;
-every `eval_every` transitions the greedy policy plays `eval_episodes` episodes. The
+every `eval_every` transitions the greedy policy plays `eval_episodes` episodes.
+`updates_per_round` K > 1 chunks the loop at the same update-to-data ratio: K x
+`update_every` transitions, then K update rounds back to back (the schedule torch
+learners such as BenchMARL run fastest); K = 1 traces exactly the thesis's loop. The
 losses are the algorithm's objective: "deterministic" (the DDPG family, eq. 3.9-3.10)
 or "soft" (MAAC's soft actor-critic). Collection, replay, updates and evaluation are
 one XLA program. `make_trainer` exposes the pieces: `init` (reset and the warm-up
 collection of `learning_starts` transitions), and `advance(state, periods)`, which the
 CLI calls chunk by chunk for its progress bar and checkpoints; the final state is the
-same either way (tested).
+same either way (tested). `collect`, `update_critic`, `update_actor` and `update_targets`
+are the parts of a round, for profiling.
 
 Decisions where the thesis is silent:
 - One minibatch per round serves every agent (Algorithm 1 samples one per agent;
@@ -108,7 +112,11 @@ class Trainer:
     buffer: Any  # the flashbax buffer's functions
     init: Callable[[jax.Array, HyperParams | None], TrainState]
     advance: Callable[[TrainState, int], tuple[TrainState, dict]]
+    collect: Callable[[TrainState, int], tuple[TrainState, dict]]
     update: Callable[[TrainState], tuple[TrainState, dict]]
+    update_critic: Callable[[TrainState, Transition, jax.Array], tuple[TrainState, dict]]
+    update_actor: Callable[[TrainState, Transition, jax.Array], tuple[TrainState, dict]]
+    update_targets: Callable[[TrainState], TrainState]
     evaluate: Callable[[Any, jax.Array, int], dict]
 
     greedy_policy: Callable[..., envs.RecurrentPolicy]
@@ -257,13 +265,9 @@ def make_trainer(config: TrainConfig) -> Trainer:
     else:
         critic_targets, policy_loss = deterministic_targets, deterministic_actor_loss
 
-    def update(state: TrainState) -> tuple[TrainState, dict]:
-        key, key_sample, key_target, key_policy = jax.random.split(state.key, 4)
-        hp = state.hparams
-        batch = buffer.sample(state.buffer, key_sample).experience
-
-        # Critics first, against the target networks.
-        target = critic_targets(state, batch, key_target)
+    def update_critic(state: TrainState, batch: Transition, key: jax.Array) -> tuple[TrainState, dict]:
+        """One step of every critic towards its TD target, from the target networks."""
+        target = critic_targets(state, batch, key)
 
         def critic_loss(params):
             q = networks.q(params, batch.obs, losses.same_joint_action(batch.action))
@@ -271,31 +275,42 @@ def make_trainer(config: TrainConfig) -> Trainer:
             return jnp.sum(per_agent), (per_agent, jnp.mean(q))
 
         (_, (critic_losses, q_mean)), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-        critic, critic_opt = optimize(grads, state.critic_opt, state.critic, hp.lr_critic, networks.critic_per_agent)
+        critic, critic_opt = optimize(grads, state.critic_opt, state.critic, state.hparams.lr_critic, networks.critic_per_agent)
+        return state.replace(critic=critic, critic_opt=critic_opt), {"critic_loss": jnp.mean(critic_losses), "q": q_mean}
 
-        # Then actors, through the updated critics.
+    def update_actor(state: TrainState, batch: Transition, key: jax.Array) -> tuple[TrainState, dict]:
+        """One step of every actor through the state's critics."""
+
         def actor_loss(params):
-            per_agent = policy_loss(params, critic, batch, key_policy, hp)
+            per_agent = policy_loss(params, state.critic, batch, key, state.hparams)
             return jnp.sum(per_agent), per_agent
 
         (_, actor_losses), grads = jax.value_and_grad(actor_loss, has_aux=True)(state.actor)
-        actor, actor_opt = optimize(grads, state.actor_opt, state.actor, hp.lr_actor, networks.actor_per_agent)
+        actor, actor_opt = optimize(grads, state.actor_opt, state.actor, state.hparams.lr_actor, networks.actor_per_agent)
+        return state.replace(actor=actor, actor_opt=actor_opt), {"actor_loss": jnp.mean(actor_losses)}
 
-        state = state.replace(
-            actor=actor,
-            critic=critic,
-            actor_opt=actor_opt,
-            critic_opt=critic_opt,
-            target_actor=_polyak(state.target_actor, actor, hp.tau),
-            target_critic=_polyak(state.target_critic, critic, hp.tau),
-            key=key,
-            updates=state.updates + 1,
+    def update_targets(state: TrainState) -> TrainState:
+        tau = state.hparams.tau
+        return state.replace(
+            target_actor=_polyak(state.target_actor, state.actor, tau),
+            target_critic=_polyak(state.target_critic, state.critic, tau),
         )
-        return state, {"critic_loss": jnp.mean(critic_losses), "actor_loss": jnp.mean(actor_losses), "q": q_mean}
+
+    def update(state: TrainState) -> tuple[TrainState, dict]:
+        key, key_sample, key_target, key_policy = jax.random.split(state.key, 4)
+        batch = buffer.sample(state.buffer, key_sample).experience
+        state, critic_metrics = update_critic(state, batch, key_target)  # critics first
+        state, actor_metrics = update_actor(state, batch, key_policy)  # then actors, through the updated critics
+        state = update_targets(state)
+        return state.replace(key=key, updates=state.updates + 1), {**critic_metrics, **actor_metrics}
 
     def iteration(state: TrainState, _) -> tuple[TrainState, dict]:
-        state, collected = collect(state, derived.steps_per_update)
-        state, losses = update(state)
+        """One collection, then its `updates_per_round` update rounds."""
+        state, collected = collect(state, derived.steps_per_collection)
+        if config.updates_per_round == 1:  # the thesis's schedule, traced as it was before chunking
+            state, losses = update(state)
+        else:
+            state, losses = jax.lax.scan(lambda state, _: update(state), state, None, config.updates_per_round)
         return state, {**collected, **losses}
 
     # --- evaluation -------------------------------------------------------------------------
@@ -322,7 +337,7 @@ def make_trainer(config: TrainConfig) -> Trainer:
         return envs.episode_metrics(env, greedy_policy(actor_params, message_noise), n_episodes)(key)
 
     def period(state: TrainState, _) -> tuple[TrainState, dict]:
-        state, rounds = jax.lax.scan(iteration, state, None, derived.updates_per_period)
+        state, rounds = jax.lax.scan(iteration, state, None, derived.collections_per_period)
         key, key_eval = jax.random.split(state.key)
         evaluation = evaluate(state.actor, key_eval, config.eval_episodes)
         finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves((state.actor, state.critic))]))
@@ -390,7 +405,11 @@ def make_trainer(config: TrainConfig) -> Trainer:
         buffer=buffer,
         init=init,
         advance=advance,
+        collect=collect,
         update=update,
+        update_critic=update_critic,
+        update_actor=update_actor,
+        update_targets=update_targets,
         evaluate=evaluate,
         greedy_policy=greedy_policy,
     )

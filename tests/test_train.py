@@ -65,6 +65,35 @@ def test_chunked_run_ends_with_the_state_of_one_scan(trainer, train):
     assert leaves_equal(state, whole)
 
 
+def test_updates_per_round_chunks_the_schedule(tiny):
+    """A period is collections of K x update_every transitions, each followed by K update
+    rounds, composed by hand; with K = 1 the thesis's loop (one round per update_every
+    transitions) bit for bit. K = 2 ends the period with the same counts and other parameters."""
+    ends = {}
+    for k in (1, 2):
+        trainer = make_trainer(dataclasses.replace(tiny, updates_per_round=k))
+        start = jax.jit(trainer.init)(jax.random.key(8))
+        period, _ = jax.jit(functools.partial(trainer.advance, n_periods=1))(start)
+
+        def collection(state, _, k=k, trainer=trainer):
+            state, _ = trainer.collect(state, k * tiny.update_every // tiny.n_envs)
+            for _ in range(k):
+                state, _ = trainer.update(state)
+            return state, None
+
+        by_hand, _ = jax.jit(lambda s: jax.lax.scan(collection, s, None, tiny.eval_every // (k * tiny.update_every)))(start)
+        period_state = period.replace(key=by_hand.key)  # the key differs by the evaluation's split
+        if k == 1:
+            assert leaves_equal(period_state, by_hand)
+        else:  # its rounds unrolled here, a scan in the learner: equal up to float rounding
+            chex.assert_trees_all_close(plain(period_state), plain(by_hand), atol=1e-6)
+        ends[k] = period
+    for count in ("steps", "updates", "episodes"):
+        assert int(getattr(ends[1], count)) == int(getattr(ends[2], count)), count
+    assert int(ends[2].updates) == tiny.eval_every // tiny.update_every
+    assert not leaves_equal(ends[1].actor, ends[2].actor)
+
+
 def test_update_traces_once(trainer):
     update = jax.jit(chex.assert_max_traces(trainer.update, n=1))
     state = jax.jit(trainer.init)(jax.random.key(3))
@@ -120,6 +149,11 @@ def test_continuous_actions_and_their_noise(tiny, noise):
         ({"episode_length": 0}, r"max_steps \(episode length\) must be >= 1, got 0"),
         ({"n_agents": 0}, "n_agents must be an integer >= 1"),
         ({"update_every": 105}, r"update_every \(105\) must be a multiple of n_envs \(10\)"),
+        ({"updates_per_round": 0}, "updates_per_round must be an integer >= 1, got 0"),
+        (
+            {"updates_per_round": 2, "eval_every": 1100, "total_steps": 3200},
+            r"eval_every \(1100\) must be a multiple of updates_per_round x update_every = 2 x 100 \(200\)",
+        ),
         ({"learning_starts": 100, "batch_size": 128}, r"learning_starts \(100\) must be at least batch_size \(128\)"),
         ({"total_steps": 2_000}, "total_steps .* must exceed learning_starts"),
         ({"total_steps": 4_000}, r"total_steps - learning_starts \(3000\) must be a multiple of eval_every \(2000\)"),
