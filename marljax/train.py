@@ -10,8 +10,8 @@ between steps, e.g. MD-MADDPG's memory, and what they read), then one update rou
 trains every agent's critic and actor on a minibatch and moves the targets by `tau`;
 every `eval_every` transitions the greedy policy plays `eval_episodes` episodes.
 `updates_per_round` K > 1 chunks the loop at the same update-to-data ratio: K x
-`update_every` transitions, then K update rounds back to back (the schedule torch
-learners such as BenchMARL run fastest); K = 1 traces exactly the thesis's loop. The
+`update_every` transitions, then K update rounds back to back (how torch learners such
+as BenchMARL spread their per-iteration overhead); K = 1 traces exactly the thesis's loop. The
 losses are the algorithm's objective: "deterministic" (the DDPG family, eq. 3.9-3.10)
 or "soft" (MAAC's soft actor-critic). Collection, replay, updates and evaluation are
 one XLA program. `make_trainer` exposes the pieces: `init` (reset and the warm-up
