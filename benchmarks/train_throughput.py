@@ -56,6 +56,7 @@ UPDATE_EVERY = 100  # frames per update round in both schedules: the thesis's up
 BATCH = 1024
 BUFFER = 1_000_000
 HIDDEN = (64, 256)
+EVAL_EPISODES = 10  # the one evaluation in marljax's measured period
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,7 +91,7 @@ def config(schedule: Schedule, hidden: int, continuous: bool, frames: int) -> Tr
         total_steps=schedule.warmup + frames,
         learning_starts=schedule.warmup,
         eval_every=frames,
-        eval_episodes=10,
+        eval_episodes=EVAL_EPISODES,
         n_envs=schedule.n_envs,
         update_every=UPDATE_EVERY,
         updates_per_round=schedule.updates_per_round,
@@ -282,7 +283,7 @@ def main() -> None:
         "",
         "Where a marljax round goes (one collection and its update rounds; continuous; each part its own jitted"
         " function on the state after the warm-up, best of 50 calls; per-update parts times the rounds per"
-        f" collection; evaluation of {config(SCHEDULES['thesis'], 64, True, args.frames).eval_episodes} episodes"
+        f" collection; evaluation of {EVAL_EPISODES} episodes"
         f" amortised over its period of {args.frames:,} frames); shares are of the sum of the parts. The round as"
         " measured in training (from the continuous throughput above) differs from that sum by what the loop"
         " adds or saves: scan bookkeeping, fusion across parts, the buffer carried in place.",
@@ -322,9 +323,10 @@ def main() -> None:
         " (ReLU), gamma 0.95, tau 0.01, gradient norms clipped at 0.5, Adam epsilon 1e-8, its evaluation, loggers"
         " and checkpoints off. Remaining differences: BenchMARL has one learning rate (1e-3) for actors and"
         " critics, marljax 1e-4 and 1e-3; BenchMARL clips the norm over all agents' networks of one loss"
-        " together, marljax per agent; its exploration is its MADDPG's default (additive Gaussian noise, annealed), marljax's"
-        " Ornstein-Uhlenbeck noise; marljax's measured period includes one evaluation of 10 episodes, BenchMARL's none; VMAS"
-        " `simple_spread` and marljax's `cn` are the same task in different code.",
+        " together, marljax per agent; its exploration is its MADDPG's default (additive Gaussian noise,"
+        " annealed), marljax's Ornstein-Uhlenbeck noise; marljax's measured period includes one evaluation of"
+        f" {EVAL_EPISODES} episodes, BenchMARL's none; VMAS `simple_spread` and marljax's `cn` are the same task"
+        " in different code.",
         "",
         *results,
     ]
