@@ -31,9 +31,10 @@ from marljax.train import make_trainer
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import best_time, machine, versions, write_results  # noqa: E402
-from train_throughput import WARMUP, marljax_seconds  # noqa: E402
+from train_throughput import SCHEDULES, marljax_seconds  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).parent / "results" / "memory_cost.md"
+WARMUP = SCHEDULES["thesis"].warmup  # the fewest whole collections that hold a minibatch
 
 
 def config(algo: str, frames: int) -> TrainConfig:
