@@ -44,7 +44,8 @@ def test_positions_observations_and_rewards_match_mpe2(continuous, crowded):
         else:
             wide = rng.integers(0, 5, N_AGENTS)
             ours = jnp.asarray(wide, jnp.int32)
-        ref_obs, ref_reward, ref_terminated, ref_truncated, _ = reference.step({name: wide[i] for i, name in enumerate(reference.agents)})
+        actions = {name: wide[i] for i, name in enumerate(reference.agents)}
+        ref_obs, ref_reward, ref_terminated, ref_truncated, _ = reference.step(actions)
         obs, state, reward, _, info = step(jax.random.key(0), state, ours)
         collisions += float(info["collisions"])
         agents = reference.possible_agents

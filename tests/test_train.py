@@ -81,7 +81,8 @@ def test_updates_per_round_chunks_the_schedule(tiny):
                 state, _ = trainer.update(state)
             return state, None
 
-        by_hand, _ = jax.jit(lambda s: jax.lax.scan(collection, s, None, tiny.eval_every // (k * tiny.update_every)))(start)
+        n_collections = tiny.eval_every // (k * tiny.update_every)
+        by_hand, _ = jax.jit(lambda s, n=n_collections: jax.lax.scan(collection, s, None, n))(start)
         period_state = period.replace(key=by_hand.key)  # the key differs by the evaluation's split
         if k == 1:
             assert leaves_equal(period_state, by_hand)

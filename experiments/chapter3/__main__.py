@@ -188,7 +188,7 @@ class Experiment:
             reaching = f"{choice.reaching_last} of {choice.candidates}"
             last_text, reaching = ("none", "—") if last is None else (str(last), reaching)
             choices.append(f"| {thesis.ENV_LABELS[env]} | {last_text} | {reaching} | {choice.describe()} |")
-            episode = jax.tree.map(lambda x: x[choice.episode], episodes)
+            episode = jax.tree.map(lambda x, i=choice.episode: x[i], episodes)
             for vector, figure in (("write", "3_3"), ("read", "3_4")):
                 symbol = "m′" if vector == "write" else "r_i"
                 title = f"{thesis.ENV_LABELS[env]}: principal components of {symbol} ({self.budget.name})\n{choice.describe()}"
