@@ -24,7 +24,7 @@ $(VENV)/.installed: requirements.lock pyproject.toml
 $(BENCH_VENV)/.installed: requirements-bench.lock pyproject.toml
 	$(call install_locked,$(BENCH_VENV),requirements-bench.lock)
 
-.PHONY: install train demo test bench lock
+.PHONY: install train demo test test-slow bench lock
 install: $(VENV)/.installed
 
 # The main job: MADDPG on Cooperative Navigation with 3 agents, a few minutes on 2 cores
@@ -39,6 +39,10 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(VENV)/bin/python -m pytest
+
+# The minutes-long tests that `make test` leaves out (pytest -m slow); CI runs both.
+test-slow: $(VENV)/.installed
+	$(VENV)/bin/python -m pytest -m slow
 
 bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python benchmarks/env_throughput.py

@@ -13,6 +13,8 @@ from marljax import losses
 from marljax.config import TrainConfig
 from marljax.train import make_trainer
 
+pytestmark = pytest.mark.slow  # make test-slow
+
 # 10,000 episodes of 100 steps, two seeds: about 12 s here.
 CONFIG = TrainConfig(
     env="cn",

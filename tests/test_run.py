@@ -58,6 +58,7 @@ def test_a_stopped_run_resumes_to_the_same_end(finished, tmp_path):
     assert resumed.summary == whole.summary
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_to_the_same_end(finished, tmp_path):
     """SIGKILL the CLI once a checkpoint is written, then run the same command again."""
     config, whole = finished

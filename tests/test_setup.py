@@ -86,7 +86,8 @@ def test_the_readme_commands_install_only_from_the_lock():
     readme = (ROOT / "README.md").read_text()
     setup = readme.split("## Set-up", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
     assert [line.split("#")[0].strip() for line in setup.strip().splitlines()] == ["make train", "make test"]
-    assert "make test" in (ROOT / ".ci" / "run").read_text().splitlines()[-1]
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert ci[-2:] == ["make test", "make test-slow"], "CI runs the README's test command and the slow tests"
 
     def recipe(target: str) -> list[str]:  # what make would run on a fresh machine, without running it
         dry = subprocess.run(["make", "-n", "-B", target], cwd=ROOT, capture_output=True, text=True, check=True)
@@ -97,5 +98,5 @@ def test_the_readme_commands_install_only_from_the_lock():
         assert len(installs) == 2, installs
         assert f"--require-hashes -r {lock}" in installs[0]
         assert "--no-deps --no-build-isolation -e ." in installs[1]
-    for target in ("train", "test"):
+    for target in ("train", "test", "test-slow"):
         assert recipe(target) == recipe(".venv/.installed")
