@@ -286,7 +286,7 @@ def main() -> None:
         f" collection; evaluation of {EVAL_EPISODES} episodes"
         f" amortised over its period of {args.frames:,} frames); shares are of the sum of the parts. The round as"
         " measured in training (from the continuous throughput above) differs from that sum by what the loop"
-        " adds or saves: scan bookkeeping, fusion across parts, the buffer carried in place.",
+        " adds or saves, not broken down further here.",
         "",
         *profile_table(profiles, measured),
         "",

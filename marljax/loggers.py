@@ -41,8 +41,6 @@ import numpy as np
 
 from marljax.config import TrainConfig
 
-#: Logger names and the package each needs (the marljax extra of the same name installs it).
-PACKAGES = {"tensorboard": "tensorboardX", "wandb": "wandb"}
 NOT_METRICS = ("period", "steps", "finite")
 
 
@@ -57,20 +55,20 @@ class Logger(Protocol):
 def check_loggers(names: Sequence[str]) -> None:
     """Refuses unknown names and loggers whose package is not installed."""
     for name in names:
-        if name not in PACKAGES:
-            raise ValueError(f"unknown logger {name!r}; available: {', '.join(PACKAGES)}")
-        if importlib.util.find_spec(PACKAGES[name]) is None:
-            raise ValueError(f"the {name} logger needs {PACKAGES[name]}: pip install 'marljax[{name}]'")
+        if name not in LOGGERS:
+            raise ValueError(f"unknown logger {name!r}; available: {', '.join(LOGGERS)}")
+        package = LOGGERS[name].package
+        if importlib.util.find_spec(package) is None:
+            raise ValueError(f"the {name} logger needs {package}: pip install 'marljax[{name}]'")
 
 
 def open_loggers(names: Sequence[str], run_dir: Path, config: TrainConfig, history: list[dict]) -> Logger:
     """The named loggers as one, each brought level with `history` (metrics.jsonl)."""
     check_loggers(names)
-    kinds = {"tensorboard": TensorBoardLogger, "wandb": WandbLogger}
     loggers = Loggers([])
     try:
         for name in dict.fromkeys(names):
-            loggers.loggers.append(kinds[name](Path(run_dir), config, history))
+            loggers.loggers.append(LOGGERS[name](Path(run_dir), config, history))
     except BaseException:
         loggers.close()
         raise
@@ -109,6 +107,8 @@ def step(record: dict) -> int:
 
 
 class TensorBoardLogger:
+    package = "tensorboardX"
+
     def __init__(self, run_dir: Path, config: TrainConfig, history: list[dict]):
         from tensorboardX import SummaryWriter
 
@@ -131,6 +131,8 @@ class TensorBoardLogger:
 
 class WandbLogger:
     """Closing it ends wandb's service in this process (a later run starts another)."""
+
+    package = "wandb"
 
     def __init__(self, run_dir: Path, config: TrainConfig, history: list[dict]):
         import wandb
@@ -166,6 +168,10 @@ class WandbLogger:
 
         self.run.finish()
         wandb.teardown()  # finish() may return before wandb's service has written the log out
+
+
+#: Logger names (the marljax extra of the same name installs each one's package).
+LOGGERS = {"tensorboard": TensorBoardLogger, "wandb": WandbLogger}
 
 
 def wandb_logged_steps(directory: Path, run_id: str) -> list[int]:
