@@ -51,24 +51,18 @@ def config(algo: str, frames: int) -> TrainConfig:
 
 def scan_cost(cfg: TrainConfig) -> dict[str, float]:
     """Seconds of: the sequential actors over the B environments, the same actors all at
-    once, one whole collection step (sequential actors, exploration, environments, buffer)."""
+    once, one whole collection step (`Trainer.collect`: sequential actors, exploration,
+    environments, buffer)."""
     trainer = make_trainer(cfg)
     state = jax.block_until_ready(jax.jit(trainer.init)(jax.random.key(0)))
     networks = trainer.networks
-    sequential = jax.jit(jax.vmap(networks.step, in_axes=(None, 0, 0)))
-    _, memories, _ = sequential(state.actor, state.obs, state.carry)
+    sequential = jax.jit(jax.vmap(networks.step, in_axes=(None, 0, 0, 0)))
+    _, memories, _ = sequential(state.actor, state.obs, state.carry, state.masks)
     parallel = jax.jit(networks.policy)
-
-    @jax.jit
-    def collection_step(state):
-        out, context, carry = sequential(state.actor, state.obs, state.carry)
-        action, _ = trainer.head.explore(state.key, out, state.noise)
-        obs, env_state, reward, done, info = trainer.venv.step(state.key, state.env_state, trainer.head.to_env(action))
-        return obs, env_state, reward, carry, context
-
+    collection_step = jax.jit(lambda state: trainer.collect(state, 1))  # the learner's own collection
     return {
-        "sequential": best_time(sequential, state.actor, state.obs, state.carry),
-        "parallel": best_time(parallel, state.actor, state.obs, memories),
+        "sequential": best_time(sequential, state.actor, state.obs, state.carry, state.masks),
+        "parallel": best_time(parallel, state.actor, state.obs, memories, state.masks),
         "step": best_time(collection_step, state),
     }
 
@@ -107,7 +101,7 @@ def main() -> None:
         "|---|---:|",
         f"| actors in turn through the memory (scan over agents) | {cost['sequential'] * 1e3:.3f} |",
         f"| the same actors all at once at given memories | {cost['parallel'] * 1e3:.3f} |",
-        f"| whole collection step (actors, exploration, environments) | {cost['step'] * 1e3:.3f} |",
+        f"| whole collection step (actors, exploration, environments, buffer) | {cost['step'] * 1e3:.3f} |",
         "",
         f"The sequential order costs {extra * 1e3:.3f} ms per step over evaluating the agents at once:"
         f" {100 * extra / cost['step']:.1f}% of a collection step and {100 * extra * 10 / iteration:.1f}% of a"

@@ -131,8 +131,8 @@ def profile(cfg: TrainConfig) -> dict[str, float]:
         return state.replace(buffer=())
 
     sample = jax.jit(lambda state, key: trainer.buffer.sample(state.buffer, key).experience)
-    critic = jax.jit(lambda state, batch, key: without_buffer(trainer.update_critic(state, batch, key)[0]))
-    actor = jax.jit(lambda state, batch, key: without_buffer(trainer.update_actor(state, batch, key)[0]))
+    critic = jax.jit(lambda state, batch, key: without_buffer(trainer.update_critic(state, trainer.replay(batch), key)[0]))
+    actor = jax.jit(lambda state, batch, key: without_buffer(trainer.update_actor(state, trainer.replay(batch), key)[0]))
     targets = jax.jit(lambda state: without_buffer(trainer.update_targets(state)))
     update = jax.jit(lambda state: without_buffer(trainer.update(state)[0]))
     evaluate = jax.jit(functools.partial(trainer.evaluate, n_episodes=cfg.eval_episodes))

@@ -72,7 +72,8 @@ def play(venv: VecEnv, policy: AnyPolicy, key: jax.Array, params: Any = None, n_
     steps (default: `episode_steps(params)`): (first state, per-step outputs). Per step:
     the state after it, whether the episode was still running before it, the agents'
     mean reward, and `info`. Steps after an episode's end are computed but marked not
-    running."""
+    running. The policy's carry after each step comes last (what it kept, e.g. messages to
+    record; unused outputs are dropped by XLA)."""
     env = unwrapped(venv)
     params = env.resolve(params)
     n_steps = episode_steps(params) if n_steps is None else n_steps
@@ -86,7 +87,7 @@ def play(venv: VecEnv, policy: AnyPolicy, key: jax.Array, params: Any = None, n_
         actions, memory = policy.step(key_act, obs, state, memory)
         obs, state, reward, done, info = venv.step(key_step, state, actions, params)
         # Steps after an episode's end are not counted, so its carry need not be reset.
-        return (obs, state, memory, running & ~done), (state, running, jnp.mean(reward, axis=1), info)
+        return (obs, state, memory, running & ~done), (state, running, jnp.mean(reward, axis=1), info, memory)
 
     carry = (obs, state, policy.init(venv.n_envs), jnp.ones((venv.n_envs,), bool))
     _, steps = jax.lax.scan(body, carry, jax.random.split(key_run, n_steps))
@@ -100,7 +101,7 @@ def episode_metrics(env: Any, policy: AnyPolicy, n_episodes: int, params: Any = 
     n_steps = episode_steps(env.resolve(params))
 
     def run(key: jax.Array) -> dict[str, jax.Array]:
-        _, (_, valid, reward, info) = play(venv, policy, key, params, n_steps)
+        _, (_, valid, reward, info, _) = play(venv, policy, key, params, n_steps)
         length = jnp.sum(valid, axis=0)
         out = {"return": jnp.sum(jnp.where(valid, reward, 0.0), axis=0), "length": length}
         for name, metric in env.metrics.items():

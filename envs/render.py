@@ -31,7 +31,7 @@ def record_episode(env: Environment, key: jax.Array, policy: AnyPolicy = "script
     `(key, obs [1, N, obs_dim], state) -> actions [1, ...]` (a batch of one)."""
     venv = VecEnv(unwrapped(env), 1)
     n_steps = episode_steps(venv.resolve(params))
-    first, (states, running, _, _) = jax.device_get(jax.jit(lambda key: play(venv, policy, key, params, n_steps))(key))
+    first, (states, running, _, _, _) = jax.device_get(jax.jit(lambda key: play(venv, policy, key, params, n_steps))(key))
     states = host_state(states, 0)
     return [host_state(first, 0)] + [jax.tree.map(operator.itemgetter(t), states) for t in range(int(running[:, 0].sum()))]
 

@@ -98,6 +98,27 @@ class Checkpointer:
             raise ValueError(f"the checkpoint at {self.directory / str(step)} does not match this config's train state")
         return _restored(restored, like), step
 
+    def restore_actors(self, like: Any, step: int | None = None) -> tuple[Any, int]:
+        """Only the actor parameters of the state at `step` (default: the latest), shaped like
+        `like`: what an evaluation needs. It reads checkpoints of any version of the train
+        state whose actors have this layout (runs written before fields were added to it)."""
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise ValueError(f"no checkpoint in {self.directory}")
+        abstract = {"actor": jax.tree.map(ocp.utils.to_shape_dtype_struct, like)}
+        path = self.directory / str(step) / "default"
+        try:
+            with ocp.PyTreeCheckpointer() as reader:
+                restored = reader.restore(path, args=ocp.args.PyTreeRestore(item=abstract, partial_restore=True))
+        except Exception as error:  # orbax raises many kinds; all mean the same to the user
+            raise ValueError(
+                f"cannot read the actors of the checkpoint at {path.parent}: it is damaged or was written by another"
+                f" config ({type(error).__name__}: {str(error)[:300]})"
+            ) from error
+        if [np.shape(x) for x in jax.tree.leaves(restored["actor"])] != [np.shape(x) for x in jax.tree.leaves(like)]:
+            raise ValueError(f"the actors of the checkpoint at {path.parent} do not match this config's")
+        return restored["actor"], step
+
     def wait(self) -> None:
         """Returns once every save started is on disk."""
         self.manager.wait_until_finished()

@@ -26,7 +26,7 @@ from marljax import algorithms, report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
 from marljax.run import RunInterrupted, TrainingDiverged, check_name, load_config, run
-from marljax.sweep import seed_keys
+from marljax.sweep import evaluate_seeds, seed_keys
 from marljax.train import make_trainer
 
 console = Console()
@@ -90,28 +90,38 @@ class Eval:
     """Standard deviation of Gaussian noise added to the agents' messages (MD-MADDPG's memory,
     section 3.6.2); the results go to eval_message_noise_<std>.{json,md}."""
 
+    n_agents: int | None = None
+    """Run the trained actors with this many agents (algorithms whose parameters are independent
+    of the number of agents, in an environment whose observations do not grow with it); the
+    results go to eval_n_agents_<N>.{json,md}."""
+
     def __call__(self) -> None:
         if not (self.run_dir / "config.json").exists():
             raise ValueError(f"{self.run_dir} is not a run folder (no config.json)")
         config = load_config(self.run_dir)
         if self.episodes is not None:
-            config = dataclasses.replace(config, final_eval_episodes=self.episodes)
+            config = config.replace(final_eval_episodes=self.episodes)
         trainer = make_trainer(config)
-        trainer.greedy_policy(None, self.message_noise)  # refuses noise where there are no messages
-        keys = seed_keys(config.seed, config.seeds)
-        like = jax.jit(jax.vmap(trainer.init))(keys)
+        env = None if self.n_agents is None else config.replace(n_agents=self.n_agents).make_env()
+        trainer.greedy_policy(None, self.message_noise, env)  # refuses what cannot run, before reading anything
+        like = jax.eval_shape(jax.vmap(trainer.init_actor), seed_keys(config.seed, config.seeds))
         checkpointer = Checkpointer(self.run_dir / "checkpoints")
-        state, step = checkpointer.restore(like)
-        checkpointer.close()
-        n = config.final_eval_episodes
-        evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s.actor, k, n, self.message_noise)))
-        per_episode = evaluate(state, jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys))
-        summary = report.summarise(trainer.env, jax.device_get(per_episode))
+        try:
+            actors, step = checkpointer.restore_actors(like)
+        finally:
+            checkpointer.close()
+        per_episode = evaluate_seeds(trainer, actors, message_noise=self.message_noise, env=env)
+        env = trainer.env if env is None else env
+        summary = report.summarise(env, per_episode)
         seeds = list(range(config.seed, config.seed + config.seeds))
-        name = f"eval_message_noise_{self.message_noise:g}" if self.message_noise else "eval"
-        report.write_evaluation(self.run_dir, trainer.env, config.algo, summary, n, seeds, name)
+        name = "eval"
+        if self.message_noise:
+            name += f"_message_noise_{self.message_noise:g}"
+        if self.n_agents is not None:
+            name += f"_n_agents_{self.n_agents}"
+        report.write_evaluation(self.run_dir, env, config.algo, summary, config.final_eval_episodes, seeds, name)
         console.print(f"checkpoint after {step} of {trainer.derived.n_periods} evaluation periods")
-        console.print(report.table(trainer.env, config.algo, summary))
+        console.print(report.table(env, config.algo, summary))
 
 
 @dataclasses.dataclass(frozen=True)

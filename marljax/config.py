@@ -8,6 +8,12 @@ sigma 0.3) for continuous actions and Gumbel-Softmax for discrete ones, and the
 chapter 3 networks: MADDPG actors of two hidden layers (512, 256), critics of three
 (1024, 512, 256), and MD-MADDPG's encoder of one layer (512), action selector of one
 (256) and M = H = E = 200. The thesis schedule is 60,000 episodes of 100 steps.
+Each algorithm's own settings are a nested dataclass named after it (`config.md_maddpg`,
+`config.commnet`, `config.maac`), checked by the algorithm and only when it runs; on the
+command line they keep their plain names (`--memory-size 32`), shown in a group per
+algorithm. `config.replace(memory_size=32)` routes a setting to its group, and
+`TrainConfig.from_dict` reads config.json records of either layout (the flat one of runs
+written before the groups existed).
 Clipping gradient norms at 0.5 is the project's choice: neither section mentions
 clipping, and openai/maddpg clips them at 0.5.
 """
@@ -26,6 +32,10 @@ import numpy as np
 
 import envs
 from envs.core.environment import is_integer
+from marljax.algorithms.commnet import CommNetSettings
+from marljax.algorithms.common import NoSettings
+from marljax.algorithms.maac import MAACSettings
+from marljax.algorithms.memory import MemorySettings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,28 +97,12 @@ class TrainConfig:
     share_params: bool = False
     """One set of actor and critic parameters for all agents (with a one-hot agent id input)."""
 
-    encoder_hidden: tuple[int, ...] = (512,)
-    """MD-MADDPG: hidden layers of each agent's observation encoder (eq. 3.1)."""
-    embedding_size: int = 200
-    """MD-MADDPG: size E of the observation embedding e_i."""
-    context_size: int = 200
-    """MD-MADDPG: size H of the context vector h_i."""
-    memory_size: int = 200
-    """MD-MADDPG: size M of the shared memory m."""
-    action_hidden: tuple[int, ...] = (256,)
-    """MD-MADDPG: hidden layers of each agent's action selector (eq. 3.7)."""
-    memory_context: bool = True
-    """MD-MADDPG: the read gate sees the context vector h_i (ablation: False)."""
-    memory_read: bool = True
-    """MD-MADDPG: agents read the memory (ablation: False, they see a blank memory)."""
-    memory_write: bool = True
-    """MD-MADDPG: agents write the memory (ablation: False, it stays as initialised)."""
-    comm_steps: int = 2
-    """CommNet: communication steps per action."""
-    attention_heads: int = 4
-    """MAAC: attention heads of the critics (must divide critic_hidden[-1])."""
-    entropy_coef: float = 0.01
-    """MAAC: weight alpha of the entropy term of the soft actor-critic."""
+    md_maddpg: MemorySettings = MemorySettings()
+    """MD-MADDPG's own settings."""
+    commnet: CommNetSettings = CommNetSettings()
+    """CommNet's own settings."""
+    maac: MAACSettings = MAACSettings()
+    """MAAC's own settings."""
 
     gumbel_temperature: float = 1.0
     """Temperature of the Gumbel-Softmax relaxation (discrete actions)."""
@@ -133,12 +127,42 @@ class TrainConfig:
     def __post_init__(self):
         """Lists become tuples and numpy scalars Python numbers, so that a config equals the
         one read back from its config.json; wrong types are left for `check_types`."""
-        for name, hint in _hints().items():
-            value = getattr(self, name)
-            if isinstance(value, list | tuple) and _origin(hint) is tuple:
-                object.__setattr__(self, name, tuple(x.item() if isinstance(x, np.generic) else x for x in value))
-            elif isinstance(value, np.generic) and _test(hint)[0](value):
-                object.__setattr__(self, name, value.item())
+        _normalise(self)
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        """A copy with `changes`: fields of the config, or settings of an algorithm by their own
+        name (`memory_size=32` changes `md_maddpg.memory_size`)."""
+        fields = {name: changes.pop(name) for name in list(changes) if name in _hints()}
+        groups: dict[str, dict] = {}
+        for name, value in changes.items():
+            if name not in _setting_groups():
+                raise ValueError(f"TrainConfig has no field or algorithm setting {name!r}")
+            groups.setdefault(_setting_groups()[name], {})[name] = value
+        for group, values in groups.items():
+            fields[group] = dataclasses.replace(fields.get(group, getattr(self, group)), **values)
+        return dataclasses.replace(self, **fields)
+
+    @classmethod
+    def from_dict(cls, record: dict) -> TrainConfig:
+        """The config of a config.json record (lists as tuples, nested or flat settings)."""
+        record = dict(record)
+        unknown = set(record) - set(_hints()) - set(_setting_groups())
+        if unknown:
+            raise ValueError(f"config.json has fields this version does not know: {', '.join(sorted(unknown))}")
+
+        def value(x):
+            return tuple(x) if isinstance(x, list) else x
+
+        groups = {name: record.pop(name) for name in _groups() if isinstance(record.get(name), dict)}
+        config = cls(**{k: value(v) for k, v in record.items() if k in _hints()})
+        flat = {k: value(v) for k, v in record.items() if k not in _hints()}
+        for group, values in groups.items():
+            flat.update({k: value(v) for k, v in values.items()})
+        return config.replace(**flat)
+
+    def settings(self) -> Any:
+        """The settings of this config's algorithm (`NoSettings()` for one without)."""
+        return getattr(self, self.algo) if self.algo in _groups() else NoSettings()
 
     def env_overrides(self) -> dict:
         """The overrides this config passes to `envs.make`."""
@@ -167,6 +191,37 @@ class Derived:
 @functools.cache
 def _hints() -> dict[str, Any]:
     return typing.get_type_hints(TrainConfig)
+
+
+def _normalise(config: Any) -> None:
+    """In place, on a frozen dataclass and its settings groups: see `TrainConfig.__post_init__`."""
+    for name, hint in typing.get_type_hints(type(config)).items():
+        value = getattr(config, name)
+        if dataclasses.is_dataclass(hint) and isinstance(value, hint):
+            value = dataclasses.replace(value)
+            _normalise(value)
+        elif isinstance(value, list | tuple) and _origin(hint) is tuple:
+            value = tuple(x.item() if isinstance(x, np.generic) else x for x in value)
+        elif isinstance(value, np.generic) and _test(hint)[0](value):
+            value = value.item()
+        object.__setattr__(config, name, value)
+
+
+@functools.cache
+def _groups() -> dict[str, type]:
+    """Algorithm name -> the type of its settings group."""
+    return {name: hint for name, hint in _hints().items() if dataclasses.is_dataclass(hint)}
+
+
+@functools.cache
+def _setting_groups() -> dict[str, str]:
+    """Setting name -> its algorithm's group; every name belongs to one group only."""
+    owner: dict[str, str] = {}
+    for group, hint in _groups().items():
+        for field in dataclasses.fields(hint):
+            assert field.name not in owner and field.name not in _hints(), field.name
+            owner[field.name] = group
+    return owner
 
 
 def _origin(hint: Any) -> Any:
@@ -203,11 +258,17 @@ def _is_finite(value: Any) -> bool:
     return real and math.isfinite(value)
 
 
-def check_types(config: TrainConfig) -> None:
+def check_types(config: Any) -> None:
     """Every field holds its annotated type: numbers are real numbers (not bools or
-    strings) and floats finite; checked before any range check."""
-    for name, hint in _hints().items():
+    strings) and floats finite; checked before any range check. Settings groups are checked
+    field by field."""
+    for name, hint in typing.get_type_hints(type(config)).items():
         value = getattr(config, name)
+        if dataclasses.is_dataclass(hint):
+            if not isinstance(value, hint):
+                raise ValueError(f"{name} must be a {hint.__name__}, got {value!r}")
+            check_types(value)
+            continue
         test, allowed = _test(hint)
         if not test(value):
             raise ValueError(f"{name} must be {allowed}, got {value!r}")

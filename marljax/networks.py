@@ -1,8 +1,9 @@
 """Flax modules over the whole agent axis: `[..., N, D] -> [..., N, out]`.
 
 Parameter sharing is one switch: shared parameters are one network applied to every
-agent's row; independent parameters carry a leading agent axis (`nn.vmap` over the
-agent axis), so that N networks train as one batched computation.
+agent's row, whatever the number of rows; independent parameters carry a leading agent axis
+(`nn.vmap` over the agent axis, its size read from the input at `init`), so that N networks
+train as one batched computation.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ class AgentMLP(nn.Module):
 
     hidden: Sequence[int]
     out: int
-    n_agents: int
     shared: bool = False
 
     @nn.compact
@@ -44,6 +44,5 @@ class AgentMLP(nn.Module):
             split_rngs={"params": True},
             in_axes=-2,
             out_axes=-2,
-            axis_size=self.n_agents,
         )
         return per_agent(self.hidden, self.out)(x)

@@ -44,7 +44,7 @@ from marljax import report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
 from marljax.loggers import check_loggers, open_loggers
-from marljax.sweep import seed_keys, seed_sharding
+from marljax.sweep import evaluate_seeds, seed_keys, seed_sharding
 from marljax.train import Trainer, make_trainer
 
 
@@ -69,11 +69,9 @@ def config_to_json(config: TrainConfig) -> dict:
 
 
 def config_from_json(record: dict) -> TrainConfig:
-    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
-    unknown = set(record) - set(fields)
-    if unknown:
-        raise ValueError(f"config.json has fields this version does not know: {', '.join(sorted(unknown))}")
-    return TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in record.items()})
+    """A config.json record as a config; records of runs written before the algorithms' settings
+    were grouped (flat `memory_size`, ...) read the same."""
+    return TrainConfig.from_dict(record)
 
 
 def load_config(run_dir: Path) -> TrainConfig:
@@ -153,14 +151,11 @@ def _write_config(run_dir: Path, config: TrainConfig, overwrite: bool) -> None:
             raise ValueError(f"cannot write {path}: {error.strerror or error}") from None
 
 
-def _compiled(trainer: Trainer, n_seeds: int) -> tuple[Callable, Callable, Callable]:
-    """init, one-period advance and final evaluation, vmapped over seeds and jitted."""
-    sharding = seed_sharding(n_seeds)
-    init = jax.jit(jax.vmap(trainer.init), out_shardings=sharding)
+def _compiled(trainer: Trainer, n_seeds: int) -> tuple[Callable, Callable]:
+    """init and one-period advance, vmapped over seeds and jitted."""
+    init = jax.jit(jax.vmap(trainer.init), out_shardings=seed_sharding(n_seeds))
     advance = jax.jit(jax.vmap(functools.partial(trainer.advance, n_periods=1)), donate_argnums=0)
-    n_episodes = trainer.config.final_eval_episodes
-    evaluate = jax.jit(jax.vmap(lambda state, key: trainer.evaluate(state.actor, key, n_episodes)))
-    return init, advance, evaluate
+    return init, advance
 
 
 def run(
@@ -180,7 +175,7 @@ def run(
     lock = _prepare_dir(run_dir, config, overwrite)
     checkpointer, logger, done, total = None, None, 0, trainer.derived.n_periods
     try:
-        init, advance, evaluate = _compiled(trainer, config.seeds)
+        init, advance = _compiled(trainer, config.seeds)
         keys = jax.device_put(seed_keys(config.seed, config.seeds), seed_sharding(config.seeds))
         checkpointer = Checkpointer(run_dir / "checkpoints")
         state = init(keys)
@@ -216,8 +211,7 @@ def run(
         checkpointer.close()  # the last save is on disk before the results are written
         summary = {}
         if done == total:
-            eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
-            per_episode = jax.device_get(evaluate(state, eval_keys))
+            per_episode = evaluate_seeds(trainer, state.actor)
             summary = report.summarise(trainer.env, per_episode)
             report.write_evaluation(run_dir, trainer.env, config.algo, summary, config.final_eval_episodes, seeds)
             _plot(run_dir, config, history)

@@ -8,6 +8,7 @@ out over a one-axis device mesh, and XLA partitions the vmapped run along it.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -26,3 +27,20 @@ def seed_sharding(n_seeds: int) -> NamedSharding:
     used = math.gcd(n_seeds, len(devices))
     mesh = Mesh(np.array(devices[:used]), ("seed",))
     return NamedSharding(mesh, PartitionSpec("seed"))
+
+
+def evaluation_keys(first_seed: int, n_seeds: int) -> jax.Array:
+    """The keys of every seed's evaluation after training: its training key folded with 1, so
+    that the evaluation's episodes differ from those seen during training."""
+    return jax.vmap(lambda key: jax.random.fold_in(key, 1))(seed_keys(first_seed, n_seeds))
+
+
+def evaluate_seeds(trainer: Any, actors: Any, n_episodes: int | None = None, message_noise: float = 0.0, env: Any = None) -> dict:
+    """Per-episode metrics `{metric: [seeds, episodes]}` (numpy) of every seed's greedy policy,
+    `actors` holding a leading seed axis: `n_episodes` each (default the config's
+    `final_eval_episodes`), in the trained environment or in `env` (`Trainer.evaluate`)."""
+    config = trainer.config
+    n = config.final_eval_episodes if n_episodes is None else n_episodes
+    trainer.greedy_policy(None, message_noise, env)  # refuses bad noise or an environment the actors cannot run, eagerly
+    run = jax.jit(jax.vmap(lambda actor, key: trainer.evaluate(actor, key, n, message_noise, env)))
+    return jax.device_get(run(actors, evaluation_keys(config.seed, config.seeds)))

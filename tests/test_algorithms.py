@@ -1,7 +1,6 @@
 """The communication methods' networks: MD-MADDPG's memory (hand-computed), its
 ablations, its gradients; CommNet's averaging; MAAC's attention and objective."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -13,22 +12,44 @@ from marljax.config import TrainConfig
 from marljax.train import make_trainer
 
 N, OBS, A = 2, 3, 5
-SMALL = TrainConfig(
-    algo="md_maddpg",
-    n_agents=N,
-    encoder_hidden=(4,),
-    embedding_size=3,
-    context_size=2,
-    memory_size=3,
-    action_hidden=(4,),
-    critic_hidden=(8,),
-    actor_hidden=(8,),
-    attention_heads=2,
+SMALL = TrainConfig(algo="md_maddpg", n_agents=N, critic_hidden=(8,), actor_hidden=(8,)).replace(
+    encoder_hidden=(4,), embedding_size=3, context_size=2, memory_size=3, action_hidden=(4,), attention_heads=2
 )
+MEMORY = SMALL.md_maddpg
+NO_MASKS = {}
 
 
-def build(name: str, **changes):
-    return algorithms.get(name).build(N, OBS, A, dataclasses.replace(SMALL, algo=name, **changes))
+class Networks:
+    """An algorithm's networks with N agents of OBS-wide observations: `init(key)` as before."""
+
+    def __init__(self, name: str, **changes):
+        config = SMALL.replace(algo=name, **changes)
+        self.networks = algorithms.get(name).build(OBS, A, config, config.settings())
+
+    def init(self, key):
+        return self.networks.init(key, jnp.zeros((N, OBS)))
+
+    def init_carry(self):
+        return self.networks.init_carry(N, NO_MASKS)
+
+    def step(self, actor, obs, carry, key=None, noise=0.0):
+        return self.networks.step(actor, obs, carry, NO_MASKS, key, noise)
+
+    def messages(self, actor, obs, carry):
+        return self.networks.messages(actor, obs, carry, NO_MASKS)[2]
+
+    def policy(self, actor, obs, context):
+        return self.networks.policy(actor, obs, context, NO_MASKS)
+
+    def q(self, critic, obs, joint):
+        return self.networks.q(critic, obs, joint, NO_MASKS)
+
+    def q_all(self, critic, obs, joint):
+        return self.networks.q_all(critic, obs, joint, NO_MASKS)
+
+
+def build(name: str, **changes) -> Networks:
+    return Networks(name, **changes)
 
 
 def sigmoid(x):
@@ -83,8 +104,8 @@ def test_without_write_every_agent_reads_the_initial_memory():
     for t in range(3):
         obs = jax.random.normal(jax.random.key(t), (N, OBS))
         _, read_memories, memory = networks.step(actor, obs, memory)
-        np.testing.assert_array_equal(read_memories, np.zeros((N, SMALL.memory_size)))
-    np.testing.assert_array_equal(memory, np.zeros(SMALL.memory_size))
+        np.testing.assert_array_equal(read_memories, np.zeros((N, MEMORY.memory_size)))
+    np.testing.assert_array_equal(memory, np.zeros(MEMORY.memory_size))
 
 
 @pytest.mark.parametrize("read", [True, False])
@@ -92,7 +113,7 @@ def test_without_read_the_action_ignores_the_memory(read):
     networks = build("md_maddpg", memory_read=read)
     actor, _ = networks.init(jax.random.key(0))
     obs = jax.random.normal(jax.random.key(1), (N, OBS))
-    memories = jax.random.normal(jax.random.key(2), (N, SMALL.memory_size))
+    memories = jax.random.normal(jax.random.key(2), (N, MEMORY.memory_size))
     grad = jax.jacobian(lambda m: networks.policy(actor, obs, m))(memories)
     assert np.all(np.isfinite(grad))
     assert (np.abs(grad).max() > 1e-6) == read
@@ -103,7 +124,7 @@ def test_without_context_the_read_gate_sees_e_and_m_only():
     actor, _ = networks.init(jax.random.key(0))
     params = actor["params"]
     assert "context" not in params
-    embedding, memory = SMALL.embedding_size, SMALL.memory_size
+    embedding, memory = MEMORY.embedding_size, MEMORY.memory_size
     assert params["read_gate"]["kernel"].shape == (N, embedding + memory, memory)
 
 
@@ -112,7 +133,7 @@ def test_critic_gradients_reach_the_read_and_write_parameters():
     actor, critic = networks.init(jax.random.key(0))
     batch = 4
     obs = jax.random.normal(jax.random.key(1), (batch, N, OBS))
-    memories = jax.random.normal(jax.random.key(2), (batch, N, SMALL.memory_size))
+    memories = jax.random.normal(jax.random.key(2), (batch, N, MEMORY.memory_size))
     buffer_actions = jax.nn.one_hot(jnp.zeros((batch, N), int), A)
 
     def loss(params):
@@ -136,26 +157,28 @@ def test_memory_noise_changes_what_agents_read_and_is_refused_without_messages()
     _, clean, _ = networks.step(actor, obs, memory)
     _, noisy, _ = networks.step(actor, obs, memory, jax.random.key(3), 1.0)
     np.testing.assert_array_equal(clean[0], 0.0)  # the first agent reads the initial memory
-    expected = jax.random.normal(jax.random.split(jax.random.key(3), N)[0], (SMALL.memory_size,))
+    expected = jax.random.normal(jax.random.split(jax.random.key(3), N)[0], (MEMORY.memory_size,))
     np.testing.assert_allclose(noisy[0], expected, rtol=1e-6)  # ... plus the corruption
     assert not np.allclose(noisy[1], clean[1])
-    trainer = make_trainer(dataclasses.replace(SMALL, algo="maddpg"))
-    actor, _ = trainer.networks.init(jax.random.key(0))
+    trainer = make_trainer(SMALL.replace(algo="maddpg"))
+    actor = trainer.init_actor(jax.random.key(0))
     with pytest.raises(ValueError, match="message_noise needs an algorithm"):
         trainer.greedy_policy(actor, message_noise=1.0)
     with pytest.raises(ValueError, match="message_noise must be >= 0"):
         make_trainer(SMALL).greedy_policy(None, message_noise=-1.0)
 
 
-def test_commnet_averages_the_other_agents_and_is_permutation_equivariant():
-    networks = build("commnet")
+@pytest.mark.parametrize("agent_ids", [True, False])
+def test_commnet_averages_the_other_agents_and_is_equivariant_only_without_agent_ids(agent_ids):
+    networks = build("commnet", agent_ids=agent_ids)
     actor, _ = networks.init(jax.random.key(0))
     obs = jax.random.normal(jax.random.key(1), (3, N, OBS))
     out = networks.policy(actor, obs, ())
     swapped = networks.policy(actor, obs[:, ::-1], ())
-    # Shared parameters with an agent id: agents are told apart, yet each output depends on the other's observation.
-    assert not np.allclose(swapped[:, ::-1], out)
-    other = obs.at[:, 1].set(0.0)
+    # With an agent id the shared network tells agents apart: swapping them changes what each does.
+    # Without, it is permutation equivariant: swapping the observations swaps the outputs.
+    assert np.allclose(swapped[:, ::-1], out, atol=1e-6) != agent_ids
+    other = obs.at[:, 1].set(0.0)  # either way each output depends on the other's observation
     assert not np.allclose(networks.policy(actor, other, ())[:, 0], out[:, 0])
 
 
@@ -187,7 +210,7 @@ def test_soft_actor_loss_uses_the_counterfactual_baseline():
 
 def test_maac_refuses_continuous_actions():
     with pytest.raises(ValueError, match="maac supports discrete actions only"):
-        make_trainer(dataclasses.replace(SMALL, algo="maac", env="cn", continuous=True))
+        make_trainer(SMALL.replace(algo="maac", env="cn", continuous=True))
 
 
 @pytest.mark.parametrize(
@@ -195,11 +218,18 @@ def test_maac_refuses_continuous_actions():
     [
         ({"memory_size": 0}, "memory_size must be an integer >= 1"),
         ({"encoder_hidden": ()}, "encoder_hidden must be a non-empty tuple"),
-        ({"comm_steps": 0}, "comm_steps must be an integer >= 1"),
-        ({"attention_heads": 3}, "attention_heads \\(3\\) must divide"),
-        ({"entropy_coef": -1.0}, "entropy_coef must be >= 0"),
+        ({"algo": "commnet", "comm_steps": 0}, "comm_steps must be an integer >= 1"),
+        ({"algo": "maac", "attention_heads": 3}, "attention_heads \\(3\\) must divide"),
+        ({"algo": "maac", "entropy_coef": -1.0}, "entropy_coef must be >= 0"),
     ],
 )
 def test_bad_communication_settings_are_refused(change, message):
     with pytest.raises(ValueError, match=message):
-        make_trainer(dataclasses.replace(SMALL, **change))
+        make_trainer(SMALL.replace(**change))
+
+
+def test_only_the_running_algorithms_settings_are_checked():
+    # MAAC's heads must divide its critic width, which says nothing about a MADDPG critic's.
+    make_trainer(SMALL.replace(algo="maddpg", critic_hidden=(64, 31)))
+    with pytest.raises(ValueError, match="attention_heads \\(2\\) must divide the last critic layer \\(31\\)"):
+        make_trainer(SMALL.replace(algo="maac", critic_hidden=(64, 31)))

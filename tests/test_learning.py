@@ -1,7 +1,6 @@
 """MADDPG and MD-MADDPG learn Cooperative Navigation with two agents within a CI budget,
 and a learner with a broken critic target does not pass the same bar."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -58,8 +57,7 @@ def test_maddpg_learns_cooperative_navigation(bar):
 def test_md_maddpg_learns_cooperative_navigation(bar):
     """The memory-driven actors (small sizes, same schedule): about 100 s here."""
     threshold, scripted, random = bar
-    config = dataclasses.replace(
-        CONFIG,
+    config = CONFIG.replace(
         algo="md_maddpg",
         encoder_hidden=(64,),
         embedding_size=32,

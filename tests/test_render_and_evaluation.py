@@ -51,7 +51,7 @@ def test_episode_metrics_reduce_only_the_running_steps():
     env = envs.make("sequential_cn", terminate_on_completion=True)
     key = jax.random.key(2)
     metrics = envs.evaluate(env, key, "scripted", n_episodes=16)
-    _, (_, running, reward, info) = jax.device_get(play(envs.VecEnv(unwrapped(env), 16), "scripted", key))
+    _, (_, running, reward, info, _) = jax.device_get(play(envs.VecEnv(unwrapped(env), 16), "scripted", key))
     length = running.sum(axis=0)
     assert (length < env.default_params.max_steps).any() and (length > 1).all()
     np.testing.assert_array_equal(metrics["length"], length)

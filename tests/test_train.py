@@ -173,7 +173,7 @@ def test_bad_configs_fail_before_compiling(tiny, change, message):
 
 def test_an_algorithm_refuses_an_action_type_it_lacks(tiny, monkeypatch):
     maddpg = algorithms.get("maddpg")
-    continuous_only = algorithms.Algorithm("cont_only", "for the test", maddpg.build, action_kinds=("continuous",))
+    continuous_only = dataclasses.replace(maddpg, name="cont_only", action_kinds=("continuous",))
     monkeypatch.setitem(algorithms.ALGORITHMS, "cont_only", continuous_only)
     with pytest.raises(ValueError, match="cont_only supports continuous actions only; cn is discrete"):
         make_trainer(dataclasses.replace(tiny, algo="cont_only"))
@@ -194,7 +194,7 @@ SMALL_COMMUNICATION = {"encoder_hidden": (16,), "embedding_size": 8, "context_si
     ],
 )
 def test_every_algorithm_trains(tiny, name, changes):
-    config = dataclasses.replace(tiny, algo=name, total_steps=3_000, **changes)
+    config = tiny.replace(algo=name, total_steps=3_000, **changes)
     trainer = make_trainer(config)
     state, metrics = jax.jit(trainer.train)(jax.random.key(7))
     assert np.isfinite(metrics["critic_loss"]).all() and np.isfinite(metrics["actor_loss"]).all(), name

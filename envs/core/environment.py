@@ -89,6 +89,7 @@ class Environment(abc.ABC):
     state_type: ClassVar[type]  # the state dataclass
     max_agents: ClassVar[int | None] = None  # see each environment's docstring for why
     param_defaults: ClassVar[dict] = {}  # where this environment's defaults differ from params_type's
+    masks: ClassVar[tuple[str, ...]] = ()  # the per-agent masks it reports: "active", "visible" (see masks_of)
     n_agents: int
     continuous: bool
     params: Any = None  # this instance's default params; None: the class defaults
@@ -149,6 +150,13 @@ class Environment(abc.ABC):
         truncated = (state.time >= params.max_steps) & ~terminated
         info = {**info, "terminated": terminated, "truncated": truncated}
         return obs, state, reward, terminated | truncated, info
+
+    def masks_of(self, state: Any, params: Any = None) -> dict[str, jax.Array]:
+        """The per-agent masks of the observation of `state`, as `info` reports them after a
+        step: `"active"` `[N, *batch]` bool, whether each agent still acts (every agent is
+        active at reset); `"visible"` `[N, E, *batch]`, which entities each agent sees. `{}`
+        for an environment that reports none (`masks` is empty)."""
+        return {}
 
     def check_state(self, state: Any) -> None:
         """A state of this environment's type (shapes are checked with the actions)."""

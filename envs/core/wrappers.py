@@ -60,7 +60,7 @@ class AutoReset:
 #: What a VecEnv passes through from the environment it wraps.
 _DESCRIPTION = frozenset(
     {"name", "n_agents", "obs_dim", "action_shape", "action_size", "continuous", "metrics"}
-    | {"default_params", "resolve", "validate"}
+    | {"default_params", "resolve", "validate", "masks"}
 )
 
 
@@ -119,6 +119,10 @@ class VecEnv:
 
     def sample_actions(self, key: jax.Array) -> jax.Array:
         return _batch_first(self.env.sample_actions(key, (self.n_envs,)))
+
+    def masks_of(self, state: Any, params: Any = None) -> dict[str, jax.Array]:
+        """The masks of the current observations, batch axis first (`Environment.masks_of`)."""
+        return jax.tree.map(_batch_first, unwrapped(self).masks_of(state, params))
 
     def scripted_actions(self, state: Any, params: Any = None) -> jax.Array:
         return _batch_first(self.env.scripted_actions(state, params))

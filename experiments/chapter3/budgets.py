@@ -80,9 +80,8 @@ class Budget:
             batch_size=self.batch_size,
             eval_episodes=self.eval_episodes,
             final_eval_episodes=max(1, self.final_episodes // self.seeds),
-            **self.sizes,
         )
-        return dataclasses.replace(config, **changes)
+        return config.replace(**self.sizes, **changes)
 
 
 BUDGETS: dict[str, Budget] = {

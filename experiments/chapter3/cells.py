@@ -23,7 +23,7 @@ from flax import serialization
 from marljax import report
 from marljax.config import TrainConfig
 from marljax.run import config_from_json, config_to_json
-from marljax.sweep import seed_keys
+from marljax.sweep import evaluate_seeds, seed_keys
 from marljax.train import make_trainer
 
 
@@ -34,16 +34,9 @@ def _write_atomically(path: Path, data: bytes) -> None:
     os.replace(temporary, path)
 
 
-def _evaluation_keys(config: TrainConfig) -> jax.Array:
-    return jax.vmap(lambda key: jax.random.fold_in(key, 1))(seed_keys(config.seed, config.seeds))
-
-
 def evaluate(config: TrainConfig, actors: Any, message_noise: float = 0.0) -> dict:
     """Per-episode metrics `[seeds, episodes]` of every seed's greedy policy."""
-    trainer = make_trainer(config)
-    n = config.final_eval_episodes
-    run = jax.jit(jax.vmap(lambda actor, key: trainer.evaluate(actor, key, n, message_noise)))
-    return jax.device_get(run(actors, _evaluation_keys(config)))
+    return evaluate_seeds(make_trainer(config), actors, message_noise=message_noise)
 
 
 def run_cell(results_dir: Path, name: str, config: TrainConfig, log=print) -> dict:
@@ -59,7 +52,7 @@ def run_cell(results_dir: Path, name: str, config: TrainConfig, log=print) -> di
     seconds = time.perf_counter() - start
     if not np.all(np.asarray(metrics["finite"])):
         raise RuntimeError(f"{name}: a loss or parameter became NaN or inf")
-    per_episode = evaluate(config, states.actor)
+    per_episode = evaluate_seeds(trainer, states.actor)
     summary = report.summarise(trainer.env, per_episode)
     record = {
         "name": name,
@@ -87,7 +80,7 @@ def load_actors(results_dir: Path, record: dict) -> tuple[TrainConfig, Any]:
     """A finished cell's config and trained actors (every seed)."""
     config = config_from_json(record["config"])
     trainer = make_trainer(config)
-    like = jax.eval_shape(jax.vmap(lambda key: trainer.networks.init(key)[0]), seed_keys(config.seed, config.seeds))
+    like = jax.eval_shape(jax.vmap(trainer.init_actor), seed_keys(config.seed, config.seeds))
     like = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), like)
     data = (results_dir / "cells" / f"{record['name']}.actor.msgpack").read_bytes()
     return config, serialization.from_bytes(like, data)

@@ -2,11 +2,13 @@
 
 `trace` plays episodes of a trained MD-MADDPG policy, greedy and decentralised, and
 records at every step each agent's write m' (eq. 3.5) and read r_i (eq. 3.3) and the
-task's phase. The phase is the environment's `info["phase"]` (Sequential, Swapping and
-Synchronous CN); in Waterworld it is the number of food targets captured so far, so that
-each capture starts a new phase, as the thesis's figure marks them. `last_phase` is the
-phase that completes the task, which the figures' episode is chosen to reach
-(`analysis.choose_episode`).
+task's phase. The episodes are `envs.play`'s (one rollout loop for every evaluation); the
+policy steps through `networks.messages`, the agents' one scan over the memory, which
+returns the actions and what was written and read. The phase is the environment's
+`info["phase"]` (Sequential, Swapping and Synchronous CN); in Waterworld it is the number
+of food targets captured so far, so that each capture starts a new phase, as the thesis's
+figure marks them. `last_phase` is the phase that completes the task, which the figures'
+episode is chosen to reach (`analysis.choose_episode`).
 """
 
 from __future__ import annotations
@@ -17,8 +19,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import envs
+from envs.evaluation import play
 from envs.core.wrappers import unwrapped
-from marljax.train import Trainer
+from marljax.train import Trainer, batched_carry, env_masks
 
 
 def last_phase(env: Any) -> int | None:
@@ -33,30 +37,34 @@ def last_phase(env: Any) -> int | None:
 
 def trace(trainer: Trainer, actor: Any, key: jax.Array, n_episodes: int) -> dict[str, np.ndarray]:
     """`{"write": [E, T, N, M], "read": [E, T, N, M], "phase": [E, T]}` over `n_episodes`
-    episodes, episode `e` started from `jax.random.split(key, n_episodes)[e]`."""
+    episodes of `envs.play` from `key`, each of the environment's full length."""
     env = unwrapped(trainer.env)
-    params = env.default_params
+    venv = envs.VecEnv(env, n_episodes)
     networks, head = trainer.networks, trainer.head
-    n_steps = int(params.max_steps)
+    record = jax.vmap(networks.messages, in_axes=(None, 0, 0, 0))
 
-    def episode(key):
-        key_reset, key_run = jax.random.split(key)
-        obs, state = env.reset(key_reset, params)
-        carry = (obs, state, networks.init_carry(), jnp.zeros((), jnp.int32))
-        _, (write, read, phase) = jax.lax.scan(step, carry, jax.random.split(key_run, n_steps))
-        return write, read, phase
+    def init(n_envs):
+        memory = batched_carry(networks, env.n_agents, n_envs, {})
+        _, _, messages = jax.eval_shape(record, actor, jnp.zeros((n_envs,) + (env.n_agents, env.obs_dim)), memory, {})
+        return memory, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), messages)
 
-    def step(carry, key):
-        obs, state, memory, captured = carry
-        messages = networks.messages(actor, obs, memory)
-        out, _, memory = networks.step(actor, obs, memory)
-        obs, state, _, _, info = env.step(key, state, head.to_env(head.greedy(out)), params)
+    def step(key, obs, state, carry):
+        memory, _ = carry
+        out, memory, messages = record(actor, obs, memory, env_masks(venv, state))
+        return head.to_env(head.greedy(out)), (memory, messages)
+
+    @jax.jit
+    def run(key):
+        _, (_, _, _, info, (_, messages)) = play(venv, envs.RecurrentPolicy(init, step), key)
         if "phase" in info:
             phase = info["phase"]
-        else:
-            captured = captured + jnp.asarray(info.get("food", 0), jnp.int32)
-            phase = captured
-        return (obs, state, memory, captured), (messages["write"], messages["read"], phase)
+        else:  # Waterworld: the captures so far
+            phase = jnp.cumsum(jnp.asarray(info["food"], jnp.int32), axis=0)
+        return messages["write"], messages["read"], phase
 
-    write, read, phase = jax.jit(jax.vmap(episode))(jax.random.split(key, n_episodes))
-    return {"write": np.asarray(write), "read": np.asarray(read), "phase": np.asarray(phase)}
+    write, read, phase = jax.device_get(run(key))
+    return {
+        "write": np.swapaxes(write, 0, 1),  # [T, E, ...] -> [E, T, ...]
+        "read": np.swapaxes(read, 0, 1),
+        "phase": np.swapaxes(phase, 0, 1),
+    }

@@ -1,42 +1,70 @@
 """The algorithms on the one learner (`marljax.train`), by name.
 
-Each is a choice of actor and critic networks (`common.ActorCritic`) and of objective:
-"deterministic" (the DDPG family: eq. 3.9-3.10) or "soft" (MAAC's soft actor-critic).
+Each is a choice of actor and critic networks (`common.ActorCritic`), of its own settings
+(a field of `TrainConfig` named after it, validated only when it runs) and of an
+objective (`marljax.objectives`): the DDPG family's deterministic policy gradient
+(eq. 3.9-3.10) or MAAC's soft actor-critic.
 
-| name | actor | critic | module |
-| --- | --- | --- | --- |
-| `ddpg` | own observation | own observation and action | `maddpg` |
-| `maddpg` | own observation | all observations and actions | `maddpg` |
-| `ma_maddpg` | all observations | all observations and actions | `maddpg` |
-| `md_maddpg` | own observation and the shared memory | all observations and actions | `memory` |
-| `commnet` | own observation, hidden states averaged over agents | all observations and actions | `commnet` |
-| `maac` | own observation | attention over the others (soft actor-critic) | `maac` |
+| name | actor | critic | objective | settings | replay |
+| --- | --- | --- | --- | --- | --- |
+| `ddpg` | own observation | own observation and action | deterministic | none | transitions |
+| `maddpg` | own observation | all observations and actions | deterministic | none | transitions |
+| `ma_maddpg` | all observations | all observations and actions | deterministic | none | transitions |
+| `md_maddpg` | own observation and the shared memory | all observations and actions | deterministic | `md_maddpg` | transitions, with the memory each agent read |
+| `commnet` | own observation, hidden states averaged over agents | all observations and actions | deterministic | `commnet` | transitions |
+| `maac` | own observation | attention over the others | soft | `maac` | transitions |
+
+Only CommNet without agent ids (`--agent-ids False`) has actor parameters independent of
+the number of agents among these.
 """
 
 from __future__ import annotations
 
+from marljax import objectives
 from marljax.algorithms import commnet, maac, maddpg, memory
-from marljax.algorithms.common import ActorCritic, Algorithm, everyone, with_agent_id
+from marljax.algorithms.common import ActorCritic, Algorithm, NoSettings, everyone, with_agent_id
 
 ALGORITHMS: dict[str, Algorithm] = {
     algorithm.name: algorithm
     for algorithm in (
-        Algorithm("ddpg", "independent DDPG: each critic sees its own observation and action", maddpg.ddpg),
-        Algorithm("maddpg", "MADDPG: centralised critics see all observations and actions (eq. 3.9-3.10)", maddpg.maddpg),
-        Algorithm("ma_maddpg", "meta-agent MADDPG: as MADDPG, and each actor sees all observations", maddpg.ma_maddpg),
+        Algorithm(
+            "ddpg", "independent DDPG: each critic sees its own observation and action", maddpg.ddpg, objectives.DETERMINISTIC
+        ),
+        Algorithm(
+            "maddpg",
+            "MADDPG: centralised critics see all observations and actions (eq. 3.9-3.10)",
+            maddpg.maddpg,
+            objectives.DETERMINISTIC,
+        ),
+        Algorithm(
+            "ma_maddpg",
+            "meta-agent MADDPG: as MADDPG, and each actor sees all observations",
+            maddpg.ma_maddpg,
+            objectives.DETERMINISTIC,
+        ),
         Algorithm(
             "md_maddpg",
             "MD-MADDPG: agents read and write a shared memory in turn (section 3.2)",
             memory.build,
+            objectives.DETERMINISTIC,
+            settings=memory.MemorySettings,
             corruptible=True,
         ),
-        Algorithm("commnet", "CommNet: agents' hidden states averaged and fed back (section 2.6)", commnet.build),
+        Algorithm(
+            "commnet",
+            "CommNet: agents' hidden states averaged and fed back (section 2.6)",
+            commnet.build,
+            objectives.DETERMINISTIC,
+            settings=commnet.CommNetSettings,
+            agent_count_free=commnet.agent_count_free,
+        ),
         Algorithm(
             "maac",
             "MAAC: attention critics, soft actor-critic (section 2.4)",
             maac.build,
+            objectives.SOFT,
+            settings=maac.MAACSettings,
             action_kinds=("discrete",),
-            objective="soft",
         ),
     )
 }
@@ -48,4 +76,4 @@ def get(name: str) -> Algorithm:
     return ALGORITHMS[name]
 
 
-__all__ = ["ALGORITHMS", "ActorCritic", "Algorithm", "everyone", "get", "with_agent_id"]
+__all__ = ["ALGORITHMS", "ActorCritic", "Algorithm", "NoSettings", "everyone", "get", "with_agent_id"]

@@ -18,39 +18,57 @@ i's actions, so MAAC is NA on Waterworld (table 3.1).
 Decisions: embeddings and heads are `critic_hidden[-1]` wide (256) with
 `attention_heads` heads (4, as MAAC); encoders and heads have per-agent parameters,
 the attention is shared; `entropy_coef` alpha = 0.01 (MAAC's reward scale of 100);
-the policies are the MADDPG actors (`actor_hidden`).
+the policies are the MADDPG actors (`actor_hidden`). Where the environment reports which
+agents are active, a critic attends to the other active agents only.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from marljax.algorithms.common import ActorCritic, memoryless
+from envs.core.environment import is_integer
+from marljax.algorithms.common import ActorCritic, memoryless, own_actions
 from marljax.networks import AgentMLP
 
 
+@dataclasses.dataclass(frozen=True)
+class MAACSettings:
+    attention_heads: int = 4
+    """MAAC: attention heads of the critics (must divide critic_hidden[-1])."""
+    entropy_coef: float = 0.01
+    """MAAC: weight alpha of the entropy term of the soft actor-critic."""
+
+    def validate(self, config: Any) -> None:
+        if not is_integer(self.attention_heads) or self.attention_heads < 1:
+            raise ValueError(f"attention_heads must be an integer >= 1, got {self.attention_heads!r}")
+        if not self.entropy_coef >= 0:
+            raise ValueError(f"entropy_coef must be >= 0, got {self.entropy_coef}")
+        if config.critic_hidden[-1] % self.attention_heads:
+            raise ValueError(
+                f"attention_heads ({self.attention_heads}) must divide the last critic layer ({config.critic_hidden[-1]})"
+            )
+
+
 class AttentionCritic(nn.Module):
-    n_agents: int
     action_size: int
     width: int
     heads: int
 
     @nn.compact
-    def __call__(self, obs: jax.Array, joint_actions: jax.Array) -> jax.Array:
-        """`obs [..., N, D]`, `joint_actions [..., N, N, A]` (row i: what critic i sees)
-        -> `[..., N, A]`: each agent's value of each of its own actions."""
-        n, width, heads = self.n_agents, self.width, self.heads
-        if width % heads:
-            raise ValueError(f"the critic width ({width}) must be a multiple of attention_heads ({heads})")
-        state = nn.relu(AgentMLP((), width, n)(obs))  # s_i [..., N, W]
+    def __call__(self, obs: jax.Array, joint_actions: jax.Array, active: jax.Array | None = None) -> jax.Array:
+        """`obs [..., N, D]`, `joint_actions [..., N, N, A]` (row i: what critic i sees), `active
+        [..., N]` -> `[..., N, A]`: each agent's value of each of its own actions."""
+        n, width, heads = obs.shape[-2], self.width, self.heads
+        state = nn.relu(AgentMLP((), width)(obs))  # s_i [..., N, W]
         others_obs = jnp.broadcast_to(obs[..., None, :, :], obs.shape[:-2] + (n,) + obs.shape[-2:])
         pairs = jnp.concatenate([others_obs, joint_actions], axis=-1)  # [..., N critic, N other, D + A]
         # e_j with agent j's encoder, for every critic row: the agent axis is the second to last.
-        embedding = nn.relu(AgentMLP((), width, n)(pairs))  # [..., N, N, W]
+        embedding = nn.relu(AgentMLP((), width)(pairs))  # [..., N, N, W]
 
         d = width // heads
         query = nn.Dense(width, use_bias=False, name="query")(state).reshape(state.shape[:-1] + (heads, d))
@@ -58,28 +76,36 @@ class AttentionCritic(nn.Module):
         value = nn.relu(nn.Dense(width, name="value")(embedding)).reshape(embedding.shape[:-1] + (heads, d))
         logits = jnp.einsum("...ihd,...ijhd->...ijh", query, key) / jnp.sqrt(d)
         others = ~jnp.eye(n, dtype=bool)[..., None]  # [N, N, 1]: a critic attends to the other agents
-        weights = jax.nn.softmax(jnp.where(others, logits, -jnp.inf), axis=-2)
-        weights = jnp.where(others, weights, 0.0)  # one agent: nothing to attend to
+        if active is not None:
+            others = others & active[..., None, :, None]  # ... that act
+        # A finite floor, not -inf: a critic with no one to attend to (one agent, or every other
+        # inactive) gets zero weights and finite gradients; elsewhere exp() makes it exactly 0.
+        weights = jax.nn.softmax(jnp.where(others, logits, -1e30), axis=-2)
+        weights = jnp.where(others, weights, 0.0)
         attended = jnp.einsum("...ijh,...ijhd->...ihd", weights, value).reshape(state.shape)
-        return AgentMLP((width,), self.action_size, n)(jnp.concatenate([state, attended], axis=-1))
+        return AgentMLP((width,), self.action_size)(jnp.concatenate([state, attended], axis=-1))
 
 
-def build(n_agents: int, obs_dim: int, action_size: int, config: Any) -> ActorCritic:
-    actor = AgentMLP(config.actor_hidden, action_size, n_agents)
-    critic = AttentionCritic(n_agents, action_size, config.critic_hidden[-1], config.attention_heads)
+def build(obs_dim: int, action_size: int, config: Any, settings: MAACSettings) -> ActorCritic:
+    actor = AgentMLP(config.actor_hidden, action_size)
+    critic = AttentionCritic(action_size, config.critic_hidden[-1], settings.attention_heads)
 
-    obs = jnp.zeros((n_agents, obs_dim))
+    def q_all(params, obs, joint_actions, masks):
+        return critic.apply(params, obs, joint_actions, masks.get("active"))
 
-    def q(params, obs, joint_actions):
-        own = jnp.moveaxis(jnp.diagonal(joint_actions, axis1=-3, axis2=-2), -1, -2)  # [..., N, A]
-        return jnp.sum(own * critic.apply(params, obs, joint_actions), axis=-1)
+    def q(params, obs, joint_actions, masks):
+        return jnp.sum(own_actions(joint_actions) * q_all(params, obs, joint_actions, masks), axis=-1)
+
+    def critic_init(key, obs):
+        n = obs.shape[-2]
+        return critic.init(key, obs, jnp.zeros((n, n, action_size)))
 
     return memoryless(
-        actor_init=lambda key: actor.init(key, obs),
-        actor_apply=actor.apply,
-        critic_init=lambda key: critic.init(key, obs, jnp.zeros((n_agents, n_agents, action_size))),
+        actor_init=actor.init,
+        actor_apply=lambda params, obs, masks: actor.apply(params, obs),
+        critic_init=critic_init,
         q=q,
         actor_per_agent=True,
         critic_per_agent=False,  # the attention is shared: one optimiser for all critics
-        q_all=critic.apply,
+        q_all=q_all,
     )

@@ -5,6 +5,10 @@
   observation.
 - `ma_maddpg`: meta-agent MADDPG. As MADDPG, and each actor also sees every agent's
   observation, in training and in execution.
+
+They have no settings of their own: `actor_hidden`, `critic_hidden` and `share_params` are
+the learner's. Their parameters depend on N: per-agent parameters have an agent axis, and
+shared ones read a one-hot agent id.
 """
 
 from __future__ import annotations
@@ -12,25 +16,23 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-import jax.numpy as jnp
-
 from marljax.algorithms.common import ActorCritic, Critic, everyone, memoryless, with_agent_id
 from marljax.networks import AgentMLP
 
 
-def build(n_agents: int, obs_dim: int, action_size: int, config: Any, actor_sees_all: bool, critic_sees_all: bool) -> ActorCritic:
+def build(obs_dim: int, action_size: int, config: Any, settings: Any, actor_sees_all: bool, critic_sees_all: bool) -> ActorCritic:
     shared = config.share_params
-    actor = AgentMLP(config.actor_hidden, action_size, n_agents, shared)
+    actor = AgentMLP(config.actor_hidden, action_size, shared)
 
     def actor_inputs(obs):
         inputs = everyone(obs) if actor_sees_all else obs
         return with_agent_id(inputs) if shared else inputs
 
-    critic = Critic(n_agents, obs_dim, action_size, config.critic_hidden, shared, critic_sees_all)
+    critic = Critic(config.critic_hidden, shared, critic_sees_all)
     return memoryless(
-        actor_init=lambda key: actor.init(key, actor_inputs(jnp.zeros((n_agents, obs_dim)))),
-        actor_apply=lambda params, obs: actor.apply(params, actor_inputs(obs)),
-        critic_init=critic.init,
+        actor_init=lambda key, obs: actor.init(key, actor_inputs(obs)),
+        actor_apply=lambda params, obs, masks: actor.apply(params, actor_inputs(obs)),
+        critic_init=lambda key, obs: critic.init(key, obs, action_size),
         q=critic.q,
         actor_per_agent=not shared,
         critic_per_agent=not shared,

@@ -37,10 +37,13 @@ Decisions where the thesis is silent or ambiguous:
   the two differ in what the action selector sees of the agent's own write.
 - Corruption (section 3.6.2, evaluation only): Gaussian noise of the given standard
   deviation is added to the device's content before every agent's access.
+- Where the environment reports which agents are active, an inactive agent passes its
+  turn: the device goes on to the next agent unchanged.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -48,8 +51,39 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from envs.core.environment import is_integer
 from marljax.algorithms.common import ActorCritic, Critic, with_agent_id
 from marljax.networks import MLP
+
+
+@dataclasses.dataclass(frozen=True)
+class MemorySettings:
+    encoder_hidden: tuple[int, ...] = (512,)
+    """MD-MADDPG: hidden layers of each agent's observation encoder (eq. 3.1)."""
+    embedding_size: int = 200
+    """MD-MADDPG: size E of the observation embedding e_i."""
+    context_size: int = 200
+    """MD-MADDPG: size H of the context vector h_i."""
+    memory_size: int = 200
+    """MD-MADDPG: size M of the shared memory m."""
+    action_hidden: tuple[int, ...] = (256,)
+    """MD-MADDPG: hidden layers of each agent's action selector (eq. 3.7)."""
+    memory_context: bool = True
+    """MD-MADDPG: the read gate sees the context vector h_i (ablation: False)."""
+    memory_read: bool = True
+    """MD-MADDPG: agents read the memory (ablation: False, they see a blank memory)."""
+    memory_write: bool = True
+    """MD-MADDPG: agents write the memory (ablation: False, it stays as initialised)."""
+
+    def validate(self, config: Any) -> None:
+        for name in ("encoder_hidden", "action_hidden"):
+            sizes = getattr(self, name)
+            if not sizes or any(not is_integer(s) or s < 1 for s in sizes):
+                raise ValueError(f"{name} must be a non-empty tuple of positive layer sizes, got {sizes!r}")
+        for name in ("embedding_size", "context_size", "memory_size"):
+            value = getattr(self, name)
+            if not is_integer(value) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
 class MemoryAgent(nn.Module):
@@ -90,37 +124,38 @@ class MemoryAgent(nn.Module):
         return out, read, written
 
 
-def build(n_agents: int, obs_dim: int, action_size: int, config: Any) -> ActorCritic:
+def build(obs_dim: int, action_size: int, config: Any, settings: MemorySettings) -> ActorCritic:
     """MD-MADDPG: memory-driven actors, MADDPG critics (all observations and actions)."""
     shared = config.share_params
-    size = config.memory_size
+    size = settings.memory_size
     agent = MemoryAgent(
-        encoder_hidden=config.encoder_hidden,
-        embedding_size=config.embedding_size,
-        context_size=config.context_size,
+        encoder_hidden=settings.encoder_hidden,
+        embedding_size=settings.embedding_size,
+        context_size=settings.context_size,
         memory_size=size,
-        action_hidden=config.action_hidden,
+        action_hidden=settings.action_hidden,
         out=action_size,
-        use_context=config.memory_context,
-        use_read=config.memory_read,
-        use_write=config.memory_write,
+        use_context=settings.memory_context,
+        use_read=settings.memory_read,
+        use_write=settings.memory_write,
     )
-    critic = Critic(n_agents, obs_dim, action_size, config.critic_hidden, shared)
+    critic = Critic(config.critic_hidden, shared)
 
     def inputs(obs):
         return with_agent_id(obs) if shared else obs
 
-    def init(key):
+    def init(key, obs):
         key_actor, key_critic = jax.random.split(key)
-        obs = inputs(jnp.zeros((n_agents, obs_dim)))
+        agent_obs = inputs(obs)
         memory = jnp.zeros((size,))
         if shared:
-            actor = agent.init(key_actor, obs[0], memory)
+            actor = agent.init(key_actor, agent_obs[0], memory)
         else:  # one set of parameters per agent, stacked on a leading agent axis
-            actor = jax.vmap(agent.init, in_axes=(0, 0, None))(jax.random.split(key_actor, n_agents), obs, memory)
-        return actor, critic.init(key_critic)
+            keys = jax.random.split(key_actor, obs.shape[-2])
+            actor = jax.vmap(agent.init, in_axes=(0, 0, None))(keys, agent_obs, memory)
+        return actor, critic.init(key_critic, obs, action_size)
 
-    def policy(params, obs, memories):
+    def policy(params, obs, memories, masks):
         """Every agent's output from its observation and the memory it read (Algorithm 1,
         line 27), all agents at once: `[..., N, D]`, `[..., N, M]`."""
         if shared:
@@ -128,30 +163,36 @@ def build(n_agents: int, obs_dim: int, action_size: int, config: Any) -> ActorCr
         apply = jax.vmap(agent.apply, in_axes=(0, -2, -2), out_axes=-2)
         return apply(params, inputs(obs), memories)[0]
 
-    def scan_agents(params, obs, memory, key, message_noise):
+    def scan_agents(params, obs, memory, masks, key, message_noise):
         """The agents in turn within one time step (section 3.2.3): agent i reads what
         agent i - 1 wrote. Returns (outputs, what each read, r_i, what each wrote)."""
+        n_agents = obs.shape[-2]
         keys = jax.random.split(key, n_agents) if message_noise else None
+        active = masks.get("active")
 
         def turn(memory, agent_inputs):
-            agent_params, agent_obs, agent_key = agent_inputs
+            agent_params, agent_obs, agent_key, agent_active = agent_inputs
             if message_noise:  # section 3.6.2: the device's content corrupted at each access
                 memory = memory + message_noise * jax.random.normal(agent_key, memory.shape, memory.dtype)
             out, read, written = agent.apply(params if shared else agent_params, agent_obs, memory)
+            if agent_active is not None:  # an inactive agent passes its turn
+                written = jnp.where(agent_active, written, memory)
             return written, (out, memory, read, written)
 
         per_agent = None if shared else params
         # Unrolled: N is a handful of agents, and straight-line code leaves XLA free to fuse across turns.
-        memory, (out, memories, reads, writes) = jax.lax.scan(turn, memory, (per_agent, inputs(obs), keys), unroll=True)
+        memory, (out, memories, reads, writes) = jax.lax.scan(
+            turn, memory, (per_agent, inputs(obs), keys, active), unroll=True
+        )
         return out, memories, reads, writes, memory
 
-    def step(params, obs, memory, key=None, message_noise=0.0):
-        out, memories, _, _, memory = scan_agents(params, obs, memory, key, message_noise)
+    def step(params, obs, memory, masks, key=None, message_noise=0.0):
+        out, memories, _, _, memory = scan_agents(params, obs, memory, masks, key, message_noise)
         return out, memories, memory
 
-    def messages(params, obs, memory, key=None, message_noise=0.0):
-        _, _, reads, writes, _ = scan_agents(params, obs, memory, key, message_noise)
-        return {"write": writes, "read": reads}
+    def messages(params, obs, memory, masks, key=None, message_noise=0.0):
+        out, _, reads, writes, memory = scan_agents(params, obs, memory, masks, key, message_noise)
+        return out, memory, {"write": writes, "read": reads}
 
     return ActorCritic(
         init=init,
@@ -160,6 +201,6 @@ def build(n_agents: int, obs_dim: int, action_size: int, config: Any) -> ActorCr
         q=critic.q,
         actor_per_agent=not shared,
         critic_per_agent=not shared,
-        init_carry=lambda: jnp.zeros((size,)),
+        init_carry=lambda n_agents, masks: jnp.zeros((size,)),
         messages=messages,
     )
