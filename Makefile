@@ -54,6 +54,8 @@ bench: $(BENCH_VENV)/.installed
 # `make test` and `make bench`, and say in the commit what moved. The bench lock is
 # constrained by the test lock, so the packages they share have the same versions.
 # setuptools (the build backend) is locked too, since the project installs without isolation.
+# To add one dependency and move nothing else, run the two commands without --upgrade: uv keeps
+# the output file's pins and resolves only what is new.
 lock:
 	test -x $(LOCK_VENV)/bin/uv || ($(PYTHON) -m venv $(LOCK_VENV) && $(LOCK_VENV)/bin/python -m pip install --quiet uv==$(UV_VERSION))
 	printf 'setuptools>=68\n' | $(LOCK_VENV)/bin/uv pip compile pyproject.toml - --extra dev \

@@ -1,4 +1,4 @@
-"""Rollout demo, the main job of `make train` until the trainer lands.
+"""Rollout demo, `make demo`: what every environment does before any training.
 
 For each environment: random-action throughput of a batch of environments (env-steps
 per second), the scripted and random policies' episode metrics, and a GIF of one

@@ -1,4 +1,5 @@
-"""Chapter 3 analysis: thesis numbers, tables, PCA, MANOVA and figures. Pure numpy, fast."""
+"""Chapter 3 analysis: thesis numbers, tables, PCA, MANOVA (by statsmodels) and figures. Fast but for
+the MANOVA's level under the null (3,000 statsmodels tests), which `make test-slow` runs."""
 
 from pathlib import Path
 
@@ -360,6 +361,7 @@ def test_manova_separated_and_null_groups():
     np.testing.assert_allclose(moved, analysis.manova(separated), rtol=1e-8)
 
 
+@pytest.mark.slow  # statsmodels builds a pandas table per test: about 15 ms each, 45 s in all on 2 cores
 @pytest.mark.parametrize("p,g", [(2, 4), (3, 3), (3, 5)])
 def test_manova_level_under_the_null(p, g):
     """Exact cases (p = 2, g = 3) and one Rao approximation (p = 3, g = 5) reject at the

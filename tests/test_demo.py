@@ -1,4 +1,4 @@
-"""The `make train` demo: a small run, and clear errors for bad settings."""
+"""The rollout demo (`make demo`): a small run, and clear errors for bad settings."""
 
 import pytest
 

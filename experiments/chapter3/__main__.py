@@ -203,7 +203,10 @@ class Experiment:
             " reaches (`analysis.choose_episode`): figure_3_3_<env>.png (writes m′), figure_3_4_<env>.png (reads r_i).\n\n"
         )
         text += "\n".join(choices) + "\n\n"
-        text += "The thesis reports that three components explain over 80% of the variance in all cases.\n\n"
+        text += (
+            f"The thesis reports that three components explain over {thesis.PCA_EXPLAINED_VARIANCE_AT_LEAST:.0%} of the"
+            " variance in all cases.\n\n"
+        )
         self.write("figures.md", text + "\n".join(lines) + "\n")
 
     def seeds(self) -> None:
@@ -250,7 +253,8 @@ class Experiment:
         )
         rows = "\n".join(f"| {s} | {m:.2f} ± {d:.2f} |" for s, m, d in zip(sizes, means, stds))
         text = self.heading("Figure 3.7: reward against memory size, Swapping CN")
-        text += f"The thesis finds 200 best with its networks.\n\n| Memory size | Reward |\n|---:|---:|\n{rows}\n"
+        text += f"The thesis finds {thesis.BEST_MEMORY_SIZE} best with its networks.\n\n"
+        text += f"| Memory size | Reward |\n|---:|---:|\n{rows}\n"
         self.write("memory.md", text)
 
 

@@ -2,8 +2,8 @@
 communication vectors (figures 3.3, 3.4), MANOVA over seeds (figures 3.5, 3.6) and the memory
 size plot (figure 3.7).
 
-Pure numpy / scipy / matplotlib, independent of the trainer: every function takes arrays or
-nested dicts of ``(mean, std)`` and returns numbers, text or a PNG file.
+numpy, matplotlib and statsmodels (the MANOVA), independent of the trainer: every function
+takes arrays or nested dicts of ``(mean, std)`` and returns numbers, text or a PNG file.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ matplotlib.use("Agg")  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
-from scipy import stats  # noqa: E402
+from statsmodels.multivariate.manova import MANOVA  # noqa: E402
+from statsmodels.regression.linear_model import OLS  # noqa: E402
 
 MISSING = "—"
 NOT_AVAILABLE = "NA"
@@ -337,28 +338,37 @@ def communication_figure(
 
 # --- MANOVA over seeds (figures 3.5, 3.6) ----------------------------------------------------
 def manova(groups: Sequence[np.ndarray]) -> tuple[float, float, float, float, float]:
-    """One-way MANOVA of ``g`` groups (one per seed): Wilks' lambda and Rao's F.
+    """One-way MANOVA of ``g`` groups (one per seed): Wilks' lambda and Rao's F, by statsmodels'
+    `MANOVA` (a multivariate regression on an intercept and ``g - 1`` group indicators, the
+    hypothesis that the indicators' coefficients are all zero).
 
     ``groups[j]`` is ``[n_j, p]``: ``n_j`` observations of ``p`` dependent variables (a 1-D
-    array is ``p = 1``). With ``N = sum n_j``, the within-group and total sums of squares and
-    cross products are
-
-        W = sum_j sum_i (x_ji - mean_j)(x_ji - mean_j)^T,    T = sum_j sum_i (x_ji - mean)(x_ji - mean)^T,
-
-    and Wilks' lambda is ``L = det(W) / det(T)`` (``T = W + B``). With ``q = g - 1`` hypothesis
-    and ``e = N - g`` error degrees of freedom, Rao's approximation is
+    array is ``p = 1``). With ``N = sum n_j``, ``W`` the within-group and ``T = W + B`` the total
+    sums of squares and cross products, Wilks' lambda is ``L = det(W) / det(T)`` (statsmodels:
+    the product of ``1 - lambda_i`` over the eigenvalues of ``T^-1 B``, its ``E + H = T``). With
+    ``q = g - 1`` hypothesis and ``e = N - g`` error degrees of freedom, Rao's approximation is
 
         s   = sqrt((p^2 q^2 - 4) / (p^2 + q^2 - 5))  if p^2 + q^2 - 5 > 0, else 1
         df1 = p q
         df2 = s (e - (p - q + 1) / 2) - (p q - 2) / 2
-        F   = (1 - L^(1/s)) / L^(1/s) * df2 / df1,     p-value = P(F(df1, df2) > F).
+        F   = (1 - L^(1/s)) / L^(1/s) * df2 / df1,     p-value = P(F(df1, df2) > F),
 
-    It is exact when ``min(p, q) <= 2``: ``p = 1`` (s = 1, df2 = N - g: the one-way ANOVA F),
-    ``p = 2`` (s = 2, df2 = 2 (N - g - 1)), ``g = 2`` (s = 1, df2 = N - p - 1: Hotelling's T^2)
-    and ``g = 3`` (s = 2, df2 = 2 (N - p - 2)). Returns ``(L, F, df1, df2, p_value)``.
+    statsmodels' F for Wilks' lambda (its ``t``, ``r`` and ``u`` are ``s``, ``e - (p - q + 1) / 2``
+    and ``(p q - 2) / 4``). It is exact when ``min(p, q) <= 2``: ``p = 1`` (s = 1, df2 = N - g:
+    the one-way ANOVA F), ``p = 2`` (s = 2, df2 = 2 (N - g - 1)), ``g = 2`` (s = 1,
+    df2 = N - p - 1: Hotelling's T^2) and ``g = 3`` (s = 2, df2 = 2 (N - p - 2)). Returns
+    ``(L, F, df1, df2, p_value)``.
+
+    With one variable (``p = 1``), which statsmodels' `MANOVA` refuses, the same regression's
+    F test by statsmodels' `OLS` gives F, and ``L = W / T`` its residual over its total sum of
+    squares.
 
     Needs ``g >= 2`` and ``N - g >= p`` so that ``W`` can be invertible; a singular ``W``
-    (for instance a variable constant within every group) raises ValueError.
+    (for instance a variable constant within every group) raises ValueError. These checks are
+    ours: statsmodels takes the rank of ``T`` for ``p`` and returns a lambda of 0 for a
+    variable constant within groups rather than say the data cannot be tested. Groups with
+    equal means (every eigenvalue of ``T^-1 B`` below 1e-8, which statsmodels drops) raise
+    ValueError too: statsmodels' statistics are undefined without an eigenvalue left.
     """
     arrays = [np.asarray(group, dtype=np.float64) for group in groups]
     arrays = [a[:, None] if a.ndim == 1 else a for a in arrays]
@@ -373,31 +383,32 @@ def manova(groups: Sequence[np.ndarray]) -> tuple[float, float, float, float, fl
         raise ValueError("every group needs at least one observation")
     g = len(arrays)
     n = sum(a.shape[0] for a in arrays)
-    error_df = n - g
-    if error_df < p:
+    if n - g < p:
         raise ValueError(f"MANOVA needs N - g >= p, got N = {n}, g = {g}, p = {p}")
 
-    everything = np.concatenate(arrays)
-    within = sum((a - a.mean(axis=0)).T @ (a - a.mean(axis=0)) for a in arrays)
-    centred = everything - everything.mean(axis=0)
-    total = centred.T @ centred
-    sign_w, logdet_w = np.linalg.slogdet(within)
-    sign_t, logdet_t = np.linalg.slogdet(total)
-    if sign_w <= 0 or sign_t <= 0 or np.linalg.cond(within) > 1e12:
+    endog = np.concatenate(arrays)
+    # W (the residuals' scatter) singular: a variable constant within every group (residuals
+    # of round-off size), or variables collinear within groups (cond(W) = cond(residuals)^2).
+    residuals = np.concatenate([a - a.mean(axis=0) for a in arrays])
+    spread = np.linalg.svd(residuals, compute_uv=False)
+    if spread[-1] <= max(1e-6 * spread[0], n * np.finfo(np.float64).eps * np.linalg.norm(endog)):
         raise ValueError("the within-group scatter matrix is singular (a variable constant within groups?)")
-    wilks = float(np.exp(logdet_w - logdet_t))
-    wilks = min(max(wilks, 0.0), 1.0)
 
-    q = g - 1
-    denominator = p**2 + q**2 - 5
-    s = math.sqrt((p**2 * q**2 - 4) / denominator) if denominator > 0 else 1.0
-    df1 = float(p * q)
-    df2 = s * (error_df - (p - q + 1) / 2) - (p * q - 2) / 2
-    root = wilks ** (1.0 / s)
-    with np.errstate(divide="ignore"):
-        f_value = float(np.inf) if root == 0 else (1.0 - root) / root * df2 / df1
-    p_value = float(stats.f.sf(f_value, df1, df2))
-    return wilks, float(f_value), df1, float(df2), p_value
+    membership = np.repeat(np.arange(g), [a.shape[0] for a in arrays])
+    exog = np.column_stack([np.ones(n), membership[:, None] == np.arange(1, g)]).astype(np.float64)
+    contrast = np.eye(g)[1:]  # every indicator's coefficient, not the intercept's
+    if p == 1:
+        # statsmodels' MANOVA wants two variables or more; with one, Wilks' test is the F test
+        # of the same regression, and W and T are its residual and total sums of squares.
+        fit = OLS(endog[:, 0], exog).fit()
+        test = fit.f_test(contrast)
+        return float(fit.ssr / fit.centered_tss), float(test.fvalue), float(test.df_num), float(test.df_denom), float(test.pvalue)
+    try:
+        result = MANOVA(endog, exog).mv_test([("groups", contrast)]).results["groups"]
+    except ValueError as error:  # its statistics are undefined when it drops every eigenvalue
+        raise ValueError("the groups' means are equal (every eigenvalue of T^-1 B is below statsmodels' 1e-8)") from error
+    row = result["stat"].loc["Wilks' lambda"]
+    return tuple(float(row[column]) for column in ("Value", "F Value", "Num DF", "Den DF", "Pr > F"))
 
 
 # --- Plots of seeds and memory sizes (figures 3.5-3.7) ---------------------------------------

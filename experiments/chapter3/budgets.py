@@ -20,8 +20,9 @@ import dataclasses
 
 from marljax.config import TrainConfig
 
-#: MD-MADDPG's sizes by budget (the thesis's are TrainConfig's defaults).
-_TINY = {
+#: The network sizes of every algorithm by budget: the actors and critics of all five, MD-MADDPG's
+#: encoder, memory and action selector, MAAC's attention heads (the thesis's are TrainConfig's defaults).
+_TINY_NETWORKS = {
     "actor_hidden": (16,),
     "critic_hidden": (16,),
     "encoder_hidden": (16,),
@@ -31,7 +32,7 @@ _TINY = {
     "action_hidden": (16,),
     "attention_heads": 2,
 }
-_SMALL = {
+_SMALL_NETWORKS = {
     "actor_hidden": (64, 64),
     "critic_hidden": (64, 64),
     "encoder_hidden": (64,),
@@ -99,7 +100,7 @@ BUDGETS: dict[str, Budget] = {
         batch_size=64,
         buffer_size=5_000,
         waterworld_buffer_size=5_000,
-        sizes=_TINY,
+        sizes=_TINY_NETWORKS,
         memory_sizes=(4, 8),
         seed_study=2,
     ),
@@ -116,7 +117,7 @@ BUDGETS: dict[str, Budget] = {
         batch_size=256,
         buffer_size=1_000_000,
         waterworld_buffer_size=250_000,
-        sizes=_SMALL,
+        sizes=_SMALL_NETWORKS,
         memory_sizes=(8, 16, 32, 64),
         seed_study=5,
     ),
