@@ -96,7 +96,7 @@ def test_updates_per_round_chunks_the_schedule(tiny):
 
 
 def test_update_traces_once(trainer):
-    update = jax.jit(chex.assert_max_traces(trainer.update, n=1))
+    update = jax.jit(chex.assert_max_traces(lambda state: trainer.update(state), n=1))
     state = jax.jit(trainer.init)(jax.random.key(3))
     state, metrics = update(state)
     state, metrics = update(state)

@@ -1,0 +1,144 @@
+"""Every registered algorithm against the learner's contracts (`marljax.algorithms.common`):
+a new algorithm joins by being registered. The toys (tests/toys.py) add what the chapter 3
+algorithms do not use: delayed messages, an auxiliary model, sequence replay."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from marljax import algorithms
+from marljax.config import TrainConfig
+from marljax.train import make_trainer
+from tests import toys
+
+NAMES = [*algorithms.ALGORITHMS, *toys.TOYS]
+TINY = TrainConfig(
+    env="cn",
+    n_agents=3,
+    total_steps=900,
+    learning_starts=300,
+    eval_every=600,
+    buffer_size=1_000,
+    batch_size=16,
+    eval_episodes=2,
+    episode_length=10,
+    actor_hidden=(8,),
+    critic_hidden=(8,),
+).replace(encoder_hidden=(8,), embedding_size=4, context_size=4, memory_size=4, action_hidden=(8,), attention_heads=2)
+
+
+@pytest.fixture(autouse=True)
+def _toys(monkeypatch):
+    toys.register(monkeypatch)
+
+
+_STATES = {}
+
+
+def warmed_up(name: str, **changes):
+    """(trainer, state after the warm-up collection), built once per configuration."""
+    config = TINY.replace(algo=name, **changes)
+    if config not in _STATES:
+        trainer = make_trainer(config)
+        _STATES[config] = trainer, jax.jit(trainer.init)(jax.random.key(0))
+    return _STATES[config]
+
+
+def batch_of(trainer, state):
+    return jax.jit(trainer.buffer.sample)(state.buffer, jax.random.key(1)).experience
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_step_and_policy_agree_at_the_stored_context(name):
+    trainer, state = warmed_up(name)
+    networks = trainer.networks
+    out, context, carry = jax.vmap(networks.step, in_axes=(None, 0, 0, 0))(state.actor, state.obs, state.carry, state.masks)
+    if trainer.learner.sequence_length > 1:  # the burn-in from stored carries reproduces acting's outputs
+        replay = trainer.replay(batch_of(trainer, state))
+        last = replay.batch
+        again, _, _ = jax.vmap(networks.step, in_axes=(None, 0, 0, 0))(state.actor, last.obs, last.carry, last.masks)
+        np.testing.assert_allclose(replay.outputs(state.actor), again, rtol=1e-5, atol=1e-6)
+        return
+    np.testing.assert_allclose(networks.policy(state.actor, state.obs, context, state.masks), out, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_carry_and_context_keep_their_shapes_and_step_traces_once(name):
+    trainer, state = warmed_up(name)
+    networks, n = trainer.networks, trainer.env.n_agents
+    chex.clear_trace_counter()  # algorithms built by one factory share its step's code
+    step = jax.jit(chex.assert_max_traces(networks.step, n=1))
+    obs, carry = state.obs[0], networks.init_carry(n, {})
+    shapes = None
+    for t in range(3):
+        out, context, carry = step(state.actor, obs + t, carry, {})
+        assert out.shape == (n, trainer.env.action_size)
+        assert jax.tree.map(jnp.shape, carry) == jax.tree.map(jnp.shape, networks.init_carry(n, {}))
+        shapes = shapes or jax.tree.map(jnp.shape, context)
+        assert jax.tree.map(jnp.shape, context) == shapes
+
+
+def _every_leaf_moves(grads) -> list[str]:
+    """The paths of parameter arrays whose gradient is zero everywhere (or not finite)."""
+    bad = []
+    for path, g in jax.tree_util.tree_leaves_with_path(grads):
+        g = np.asarray(g)
+        if not np.all(np.isfinite(g)) or not np.any(g != 0):
+            bad.append(jax.tree_util.keystr(path))
+    return bad
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_finite_gradients_reach_every_parameter_group(name):
+    trainer, state = warmed_up(name)
+    learner, objective = trainer.learner, trainer.learner.algorithm.objective
+    replay = trainer.replay(batch_of(trainer, state))
+    key = jax.random.key(2)
+
+    def actor_loss(params):
+        return jnp.sum(objective.actor_loss(learner.networks, learner.head, replay, params, state.critic, key, state.hparams))
+
+    def critic_loss(params):
+        target = objective.critic_target(
+            learner.networks, learner.head, replay, state.target_actor, state.target_critic, key, state.hparams
+        )
+        return jnp.sum((learner.networks.q(params, replay.batch.obs, jnp.broadcast_to(
+            replay.batch.action[:, None], replay.batch.action.shape[:2] + replay.batch.action.shape[1:]
+        ), replay.masks) - target) ** 2)
+
+    assert _every_leaf_moves(jax.grad(actor_loss)(state.actor)) == [], "actor"  # message heads included
+    assert _every_leaf_moves(jax.grad(critic_loss)(state.critic)) == [], "critic"
+    for model in learner.networks.auxiliary:
+        grads = jax.grad(lambda p, model=model: model.loss(p, state.actor, replay, key)[0])(state.auxiliary[model.name])
+        assert _every_leaf_moves(grads) == [], model.name
+
+
+def test_the_toys_train_with_masks_and_sequences():
+    for name in toys.TOYS:
+        config = TINY.replace(algo=name, env="fading_cn")
+        _, metrics = jax.jit(make_trainer(config).train)(jax.random.key(3))
+        assert np.all(metrics["finite"]), name
+
+
+COUNT_FREE = [("commnet", {"agent_ids": False}), ("toy_delayed", {}), ("toy_recurrent", {})]
+
+
+@pytest.mark.parametrize(("name", "changes"), COUNT_FREE)
+def test_parameters_independent_of_n_trained_at_3_run_at_6(name, changes):
+    config = TINY.replace(algo=name, env="waterworld", n_agents=3, episode_length=10, **changes)
+    trainer = make_trainer(config)
+    assert trainer.learner.algorithm.agent_count_free(config, config.settings())
+    state, _ = jax.jit(trainer.train)(jax.random.key(4))
+    six = config.replace(n_agents=6).make_env()
+    metrics = jax.jit(lambda actor, key: trainer.evaluate(actor, key, 2, env=six))(state.actor, jax.random.key(5))
+    assert metrics["return"].shape == (2,) and np.all(np.isfinite(metrics["return"]))
+
+
+def test_parameters_that_hold_n_refuse_another_n():
+    trainer, state = warmed_up("maddpg")
+    with pytest.raises(ValueError, match="hold 3 agents with these settings, so they cannot run 4"):
+        trainer.evaluate(state.actor, jax.random.key(0), 2, env=TINY.replace(n_agents=4).make_env())
+    with pytest.raises(ValueError, match="was trained on cn \\(observations of 18"):
+        trainer.evaluate(state.actor, jax.random.key(0), 2, env=TINY.replace(env="waterworld").make_env())
