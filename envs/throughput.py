@@ -1,5 +1,5 @@
-"""Throughput of random-action rollouts: the measurement behind `make train`'s demo and
-benchmarks/env_throughput.py."""
+"""Throughput of random-action rollouts: the measurement behind the demo (`make demo`,
+`marljax.demo`) and benchmarks/env_throughput.py."""
 
 from __future__ import annotations
 

@@ -1,5 +1,8 @@
 """API conformance of every registered environment: shapes, jit, vmap, retracing, layouts."""
 
+import dataclasses
+from typing import ClassVar
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -7,7 +10,9 @@ import numpy as np
 import pytest
 
 import envs
+from envs.core import particles
 from envs.core.wrappers import unwrapped
+from envs.navigation import CooperativeNavigation
 
 NAMES = envs.names()
 
@@ -176,3 +181,56 @@ def test_any_number_of_agents():
         assert obs.shape == (n, 6 * n) == (n, env.obs_dim)  # 18 for 3 agents, as mpe2
         obs, *_ = jax.jit(env.step)(jax.random.key(0), state, env.sample_actions(jax.random.key(1)))
         assert obs.shape == (n, env.obs_dim)
+
+
+def test_the_template_describes_actions_and_masks(env):
+    """What a learner reads statically: the discrete action set decides `action_size` and
+    the sampled range; no environment reports per-agent masks yet."""
+    raw = unwrapped(env)
+    assert raw.masks == ()
+    if raw.continuous:
+        assert raw.action_size == 2
+    else:
+        assert raw.action_names == ("no-op", "left", "right", "down", "up") and raw.action_size == 5
+        actions = np.asarray(raw.sample_actions(jax.random.key(0), (1000,)))
+        assert set(np.unique(actions)) == set(range(raw.action_size))
+
+
+@dataclasses.dataclass(frozen=True)
+class ActiveCN(CooperativeNavigation):
+    """CN that reports `info["active"]`: agent 0 drops out once the episode is two steps old."""
+
+    name: ClassVar[str] = "active_cn"
+    masks: ClassVar[tuple[str, ...]] = ("active",)
+
+    def step_env(self, key, state, actions, params):
+        obs, state, reward, terminated, info = super().step_env(key, state, actions, params)
+        agent = particles.trailing(jnp.arange(self.n_agents), 1 + state.time.ndim)  # [N, *1]
+        active = (agent != 0) | (state.time < 2)  # [N, *B]
+        return obs, state, jnp.where(active, reward, 0.0), terminated, {**info, "active": active}
+
+
+@dataclasses.dataclass(frozen=True)
+class MasklessCN(CooperativeNavigation):
+    name: ClassVar[str] = "maskless_cn"
+    masks: ClassVar[tuple[str, ...]] = ("visible",)
+
+
+def test_per_agent_masks_pass_through_the_wrappers():
+    """`info["active"]` is `[N]` for one environment and `[B, N]` from VecEnv; with
+    auto-reset it describes the finished episode's last step, like final_obs."""
+    env = ActiveCN(params=CooperativeNavigation.params_type(max_steps=3))
+    key = jax.random.key(0)
+    _, state = env.reset(key)
+    _, _, _, _, info = env.step(key, state, env.sample_actions(key))
+    assert info["active"].shape == (3,) and info["active"].dtype == jnp.bool_
+    vec = envs.VecEnv(envs.AutoReset(env), 4)
+    _, state = vec.reset(key)
+    step = jax.jit(vec.step)
+    for t in range(3):
+        _, state, reward, done, info = step(jax.random.key(t), state, vec.sample_actions(jax.random.key(t)))
+    assert info["active"].shape == (4, 3) and bool(jnp.all(done)) and vec.masks == ("active",)
+    np.testing.assert_array_equal(info["active"][:, 0], False)  # the last step of the finished episodes
+    np.testing.assert_array_equal(reward[:, 0], 0.0)
+    with pytest.raises(ValueError, match=r"maskless_cn: masks names \['visible'\], but step_env's info has no such entry"):
+        MasklessCN().step(key, MasklessCN().reset(key)[1], jnp.zeros(3, jnp.int32))

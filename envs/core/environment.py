@@ -21,6 +21,29 @@ broadcasts against trailing batch axes by the usual rules.
 
 Every state has a `time` field of shape `[*batch]`, and every params a `max_steps`.
 
+Optional per-agent masks in `info`. An environment MAY report, and names in its class
+attribute `masks` (a learner reads it statically; `()` for every environment so far):
+
+- `info["active"]`, bool `[N, *batch]` (`[B, N]` from `VecEnv`): whether each agent is
+  still acting at the returned observation. An agent that became inactive (a drone that
+  landed or ran out of battery) takes no further part and gets reward 0 to the end of
+  the episode. Every agent is active at reset.
+- `info["visible"]`, bool `[N, E, *batch]` (`[B, N, E]` from `VecEnv`): which of the E
+  entities each agent sees, for limited vision.
+
+With `AutoReset` these masks, like `info["final_obs"]`, describe the last observation of
+the episode that ended, not the first of the next. An environment without masks
+reports none, and nothing else changes for it.
+
+One template for every environment: a subclass implements `reset_env` and `step_env`
+(and `validate`, `obs_dim`, `scene`); the base class's `reset` and `step` check the
+arguments and then call them, and its `__post_init__` checks the configuration (the
+agent count against `min_agents..max_agents`, any other counts named in `counts`, the
+action kind against `action_kinds`) and the default params, so that a new environment
+writes none of these checks. Discrete actions are the indices of the class attribute
+`action_names` (MPE's five for the navigation tasks; a drone names its own), from which
+`action_size`, `sample_actions` and the action checks follow.
+
 Arguments are checked in Python, at trace time (nothing is added to the compiled
 step): the key, the params and the state must be of this environment's types, and
 actions arrays of its action shape and dtype. Values are checked only where they are
@@ -40,8 +63,6 @@ from typing import Any, ClassVar, Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-from envs.core import particles
 
 Reduction = Literal["sum", "mean", "max"]
 
@@ -85,13 +106,42 @@ class Environment(abc.ABC):
     metrics: ClassVar[Mapping[str, Metric]]
     table_metrics: ClassVar[tuple[str, ...]]  # the rows of the thesis's results tables, after the reward
     action_kinds: ClassVar[tuple[str, ...]] = ("discrete", "continuous")  # what `continuous` may choose
+    #: Why only these kinds, said when another is asked for ("" when both are allowed).
+    action_kinds_reason: ClassVar[str] = ""
+    #: The discrete actions in index order: discrete actions are integers in 0..len - 1.
+    #: Empty for an environment whose actions are continuous only.
+    action_names: ClassVar[tuple[str, ...]] = ()
+    #: The optional per-agent masks this environment reports in `info` (module docstring):
+    #: a subset of ("active", "visible").
+    masks: ClassVar[tuple[str, ...]] = ()
     params_type: ClassVar[type]  # the params dataclass
     state_type: ClassVar[type]  # the state dataclass
+    min_agents: ClassVar[int] = 1
     max_agents: ClassVar[int | None] = None  # see each environment's docstring for why
+    max_agents_reason: ClassVar[str] = ""  # why, said when n_agents exceeds it
+    counts: ClassVar[tuple[str, ...]] = ()  # other configuration fields that are counts >= 1
     param_defaults: ClassVar[dict] = {}  # where this environment's defaults differ from params_type's
     n_agents: int
     continuous: bool
     params: Any = None  # this instance's default params; None: the class defaults
+
+    def __post_init__(self):
+        """Checks the configuration and the default params, and stores counts as plain ints
+        (they decide shapes)."""
+        n_agents = check_count(self.name, "n_agents", self.n_agents, self.min_agents, self.max_agents, self.max_agents_reason)
+        object.__setattr__(self, "n_agents", n_agents)
+        for field in self.counts:
+            object.__setattr__(self, field, check_count(self.name, field, getattr(self, field), 1))
+        continuous = self.continuous
+        check(isinstance(continuous, bool | np.bool_), f"{self.name}: continuous must be True or False, got {continuous!r}")
+        allowed = [kind == "continuous" for kind in self.action_kinds]  # the values `continuous` may take
+        check(
+            bool(continuous) in allowed,
+            f"{self.name}: actions are {' or '.join(self.action_kinds)} only{self.action_kinds_reason};"
+            f" continuous must be {allowed[0]}, got {continuous!r}",
+        )
+        object.__setattr__(self, "continuous", bool(continuous))
+        self.validate(self.default_params)
 
     @property
     def default_params(self) -> Any:
@@ -107,8 +157,8 @@ class Environment(abc.ABC):
         """Raises ValueError, saying what is allowed, for out-of-range parameter values."""
 
     @abc.abstractmethod
-    def reset(self, key: jax.Array, params: Any = None, batch_shape: tuple[int, ...] = ()) -> tuple[jax.Array, Any]:
-        """Initial observations `[N, obs_dim, *batch_shape]` and state."""
+    def reset_env(self, key: jax.Array, params: Any, batch_shape: tuple[int, ...]) -> tuple[jax.Array, Any]:
+        """Initial observations `[N, obs_dim, *batch_shape]` and state, for checked arguments."""
 
     @abc.abstractmethod
     def step_env(self, key: jax.Array, state: Any, actions: jax.Array, params: Any) -> tuple:
@@ -126,9 +176,9 @@ class Environment(abc.ABC):
 
     @property
     def action_size(self) -> int:
-        """Width of one agent's action as a learner outputs it: 5 logits for discrete
-        actions (MPE mapping), or the 2 force components of a continuous action."""
-        return 2 if self.continuous else particles.N_DISCRETE_ACTIONS
+        """Width of one agent's action as a learner outputs it: one logit per discrete
+        action (`action_names`), or the 2 force components of a continuous action."""
+        return 2 if self.continuous else len(self.action_names)
 
     def resolve(self, params: Any) -> Any:
         """`params`, or this instance's defaults when None."""
@@ -138,14 +188,25 @@ class Environment(abc.ABC):
             raise ValueError(f"{self.name}: params must be a {self.params_type.__name__} or None, got {type(params).__name__}")
         return params
 
+    def reset(self, key: jax.Array, params: Any = None, batch_shape: tuple[int, ...] = ()) -> tuple[jax.Array, Any]:
+        """Initial observations `[N, obs_dim, *batch_shape]` and state of `batch_shape`
+        environments (one for `()`)."""
+        params = self.resolve(params)
+        check_key(self.name, key)
+        batch_shape = tuple(check_count(self.name, "a batch_shape entry", size, 1) for size in batch_shape)
+        return self.reset_env(key, params, batch_shape)
+
     def step(self, key: jax.Array, state: Any, actions: jax.Array, params: Any = None) -> tuple:
         """Advances the environment(s) one step; done = terminated | time limit reached.
-        Discrete actions outside 0..4 act as the no-op (values are not checked under jit)."""
+        Discrete values outside the action set are not checked under jit (MPE's act as the
+        no-op)."""
         params = self.resolve(params)
         check_key(self.name, key)
         self.check_state(state)
         self.check_actions(actions, state.time.shape)
         obs, state, reward, terminated, info = self.step_env(key, state, actions, params)
+        missing = [mask for mask in self.masks if mask not in info]
+        check(not missing, f"{self.name}: masks names {missing}, but step_env's info has no such entry")
         truncated = (state.time >= params.max_steps) & ~terminated
         info = {**info, "terminated": terminated, "truncated": truncated}
         return obs, state, reward, terminated | truncated, info
@@ -163,14 +224,15 @@ class Environment(abc.ABC):
         concrete (eager) continuous actions must also be finite. `batch_first`: VecEnv's layout."""
         batch_shape = tuple(batch_shape)
         expected = batch_shape + self.action_shape if batch_first else self.action_shape + batch_shape
-        kind = "continuous forces in [-1, 1]" if self.continuous else "integers in 0..4"
+        discrete = f"integers in 0..{len(self.action_names) - 1}"
+        kind = "continuous forces in [-1, 1]" if self.continuous else discrete
         what = f"{self.name}: {'VecEnv ' if batch_first else ''}actions"
         if not isinstance(actions, jax.Array | np.ndarray):
             raise ValueError(f"{what} must be an array of shape {expected} ({kind}), got {type(actions).__name__}")
         if tuple(actions.shape) != expected:
             raise ValueError(f"{what} must have shape {expected} ({kind}), got {tuple(actions.shape)}")
         if not self.continuous and not jnp.issubdtype(actions.dtype, jnp.integer):
-            raise ValueError(f"{self.name}: discrete actions must be integers in 0..4, got dtype {actions.dtype}")
+            raise ValueError(f"{self.name}: discrete actions must be {discrete}, got dtype {actions.dtype}")
         if self.continuous and not jnp.issubdtype(actions.dtype, jnp.floating):
             raise ValueError(f"{self.name}: continuous actions must be floats in [-1, 1], got dtype {actions.dtype}")
         if self.continuous and not isinstance(actions, jax.core.Tracer) and not np.all(np.isfinite(actions)):
@@ -181,7 +243,7 @@ class Environment(abc.ABC):
         shape = self.action_shape + tuple(batch_shape)
         if self.continuous:
             return jax.random.uniform(key, shape, minval=-1.0, maxval=1.0)
-        return jax.random.randint(key, shape, 0, particles.N_DISCRETE_ACTIONS)
+        return jax.random.randint(key, shape, 0, len(self.action_names))
 
 
 def check(ok: Any, message: str) -> None:

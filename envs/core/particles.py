@@ -38,8 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-#: Discrete MPE actions: no-op, -x, +x, -y, +y.
-N_DISCRETE_ACTIONS = 5
+#: Discrete MPE actions, in index order, and the unit force of each: no-op, -x, +x, -y, +y.
+ACTION_NAMES = ("no-op", "left", "right", "down", "up")
 DIRECTIONS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.float32)
 
 

@@ -31,9 +31,12 @@ class AutoReset:
 
     Where `done`, the returned observation and state are those of a fresh episode;
     the last observation of the finished one stays in `info["final_obs"]`, which a
-    learner needs to bootstrap through a time limit. On a trailing batch the reset
-    runs only on steps where some environment finished (`lax.cond`); under `jax.vmap`
-    the condition becomes a select, as in every vmapped auto-reset.
+    learner needs to bootstrap through a time limit. The per-agent masks an environment
+    reports (`info["active"]`, `info["visible"]`) are left as `step` made them, so they
+    too describe that last observation, not the new episode's first (where every agent
+    is active). On a trailing batch the reset runs only on steps where some environment
+    finished (`lax.cond`); under `jax.vmap` the condition becomes a select, as in every
+    vmapped auto-reset.
     """
 
     env: Environment
@@ -59,7 +62,7 @@ class AutoReset:
 
 #: What a VecEnv passes through from the environment it wraps.
 _DESCRIPTION = frozenset(
-    {"name", "n_agents", "obs_dim", "action_shape", "action_size", "continuous", "metrics"}
+    {"name", "n_agents", "obs_dim", "action_shape", "action_size", "action_names", "continuous", "metrics", "masks"}
     | {"default_params", "resolve", "validate"}
 )
 
@@ -85,8 +88,8 @@ class VecEnv:
     layouts bitwise equal: XLA may sum in another order, a difference of 1e-7 that
     chaotic dynamics (three agents in contact) can grow over tens of steps.
     Of the wrapped environment it exposes the description (`name`, `n_agents`,
-    `obs_dim`, `action_shape`, `action_size`, `continuous`, `metrics`,
-    `default_params`, `resolve`, `validate`); its other methods work on the
+    `obs_dim`, `action_shape`, `action_size`, `action_names`, `continuous`, `metrics`,
+    `masks`, `default_params`, `resolve`, `validate`); its other methods work on the
     batch-last layout and stay at `venv.env`.
     """
 

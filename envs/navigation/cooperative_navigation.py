@@ -48,7 +48,8 @@ import numpy as np
 from flax import struct
 
 from envs.core import particles
-from envs.core.environment import Circle, Environment, Metric, Scene, check, check_count, check_fields, check_key
+from envs.core.environment import Circle, Environment, Metric, Scene, check, check_fields
+from envs.core.geometry import gather_points, greedy_assignment
 from envs.navigation import scripted
 
 #: Agents in blues and purples, one colour each (cycled), so that a GIF shows who goes where.
@@ -131,20 +132,14 @@ class CooperativeNavigation(Environment):
     params_type: ClassVar[type] = NavigationParams
     state_type: ClassVar[type] = NavigationState
     param_defaults: ClassVar[dict] = {}  # where this task's defaults differ from params_type's
-    min_agents: ClassVar[int] = 1
     #: Pair interactions are sums of unrolled slices (fast to run, slow to compile): on the
     #: 2-core CPU the step of 10 environments compiled in 3 s at N = 8, 16 s at 32 and 157 s
     #: at 64, and a training run compiles it several times; 32 keeps that within a minute or two.
     max_agents: ClassVar[int] = 32
+    max_agents_reason: ClassVar[str] = "the N (N - 1) / 2 pair interactions are unrolled: compile time grows as N^2"
+    action_names: ClassVar[tuple[str, ...]] = particles.ACTION_NAMES
     task_obs_dim: ClassVar[int] = 0
     spread_landmarks: ClassVar[bool] = False  # mpe2's spawn: landmarks may fall on top of each other
-
-    def __post_init__(self):
-        why = "the N (N - 1) / 2 pair interactions are unrolled: compile time grows as N^2"
-        n_agents = check_count(self.name, "n_agents", self.n_agents, self.min_agents, self.max_agents, why)
-        object.__setattr__(self, "n_agents", n_agents)  # a plain int: it decides shapes
-        check(isinstance(self.continuous, bool), f"{self.name}: continuous must be True or False, got {self.continuous!r}")
-        self.validate(self.default_params)
 
     # --- configuration ----------------------------------------------------------------
     @property
@@ -178,10 +173,7 @@ class CooperativeNavigation(Environment):
         check(physics.mass > 0, f"{name}: mass must be > 0, got {physics.mass}")
 
     # --- dynamics -----------------------------------------------------------------------
-    def reset(self, key: jax.Array, params: NavigationParams | None = None, batch_shape: tuple[int, ...] = ()) -> tuple:
-        params = self.resolve(params)
-        check_key(self.name, key)
-        batch_shape = tuple(batch_shape)
+    def reset_env(self, key: jax.Array, params: NavigationParams, batch_shape: tuple[int, ...]) -> tuple:
         # One draw for everything: each random call is a loop of its own on the CPU.
         candidates = SPREAD_CANDIDATES if self.spread_landmarks else 1
         shape = (self.n_agents + self.n_landmarks * candidates, 2) + batch_shape
@@ -274,7 +266,7 @@ class CooperativeNavigation(Environment):
         """Reference policy: each agent (in index order) heads for the nearest free landmark."""
         params = self.resolve(params)
         geom = self.geometry(state, params)
-        target = scripted.gather_points(state.landmark_pos, scripted.greedy_assignment(geom.landmark_dist))
+        target = gather_points(state.landmark_pos, greedy_assignment(geom.landmark_dist))
         return scripted.steer(state.agent_pos, state.agent_vel, target, params.physics, self.continuous)
 
     # --- rendering ----------------------------------------------------------------------

@@ -64,6 +64,7 @@ from flax import struct
 
 from envs.core import particles
 from envs.core.environment import Circle, Metric, check
+from envs.core.geometry import gather_dist, gather_points
 from envs.navigation import scripted
 from envs.navigation.cooperative_navigation import (
     NAVIGATION_METRICS,
@@ -249,7 +250,7 @@ class SwappingCN(_Coordination):
         held = jnp.argmin(geom.landmark_dist, axis=1)
         target = jnp.where(occupying & all_occupied, (held + 1) % self.n_landmarks, target)
         # Phase 1: every agent on its swap target at once.
-        to_target = scripted.gather_dist(geom.landmark_dist, before.task.target)
+        to_target = gather_dist(geom.landmark_dist, before.task.target)
         n_arrived = jnp.sum(to_target < params.occupy_radius, axis=0)
         all_arrived = n_arrived == self.n_agents
         completed = jnp.where(occupying, all_occupied, swapping & all_arrived)
@@ -262,8 +263,8 @@ class SwappingCN(_Coordination):
 
     def task_features(self, state, geom, params):
         swapping = (state.task.phase == 1)[None, None]
-        offset = scripted.gather_points(state.landmark_pos, state.task.target) - state.agent_pos
-        seen = scripted.gather_dist(geom.landmark_dist, state.task.target) < params.vision_radius
+        offset = gather_points(state.landmark_pos, state.task.target) - state.agent_pos
+        seen = gather_dist(geom.landmark_dist, state.task.target) < params.vision_radius
         offset = jnp.where(seen[:, None], offset, params.unseen_value)
         flag = jnp.broadcast_to(swapping.astype(offset.dtype), (self.n_agents, 1) + state.time.shape)
         return jnp.concatenate([flag, jnp.where(swapping, offset, 0.0)], axis=1)
@@ -284,11 +285,11 @@ class SwappingCN(_Coordination):
         params = self.resolve(params)
         geom = self.geometry(state, params)
         _, landmark, dist = scripted.assigned_landmarks(state.landmark_pos, geom.landmark_dist)
-        swap_target = scripted.gather_points(state.landmark_pos, state.task.target)
-        came_from = scripted.gather_points(state.landmark_pos, (state.task.target - 1) % self.n_landmarks)
+        swap_target = gather_points(state.landmark_pos, state.task.target)
+        came_from = gather_points(state.landmark_pos, (state.task.target - 1) % self.n_landmarks)
         swapping = (state.task.phase == 1)[None]
         landmark = jnp.where(swapping[:, None], swap_target, landmark)
-        dist = jnp.where(swapping, scripted.gather_dist(geom.landmark_dist, state.task.target), dist)
+        dist = jnp.where(swapping, gather_dist(geom.landmark_dist, state.task.target), dist)
         approach = jnp.where(swapping[:, None], _rotate_quarter(came_from - swap_target), state.agent_pos - landmark)
         target = scripted.together(landmark, dist, approach)
         return scripted.steer(state.agent_pos, state.agent_vel, target, params.physics, self.continuous)

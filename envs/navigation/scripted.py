@@ -2,7 +2,8 @@
 
 The policies see the full state (they are references, not learners): they assign
 agents to landmarks, pick way points, and steer with the exact inverse of the MPE
-dynamics. Arrays follow the trailing-batch layout of `envs.core.particles`.
+dynamics. Arrays follow the trailing-batch layout of `envs.core.particles`; the
+assignments and gathers they share with the dynamics are in `envs.core.geometry`.
 """
 
 from __future__ import annotations
@@ -13,48 +14,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.core import particles
+from envs.core import geometry, particles
 
 #: Top speed a scripted agent aims for: the terminal speed of MPE under a held action.
 MAX_SPEED = 2.0
 #: Distance from a landmark at which agents wait for their partners.
 STAGE_RADIUS = 0.35
 #: All two-step sequences of discrete actions.
-_SEQUENCES = np.array(list(itertools.product(range(particles.N_DISCRETE_ACTIONS), repeat=2)), np.int32)
-
-
-def greedy_assignment(landmark_dist: jax.Array) -> jax.Array:
-    """Landmark index `[N, *B]` per agent: agents in index order take the nearest free
-    landmark. `landmark_dist` is `[N, L, *B]` with L >= N."""
-    n, n_landmarks = landmark_dist.shape[:2]
-    taken = jnp.zeros(landmark_dist.shape[1:], bool)
-    choice = []
-    for i in range(n):  # N is static and small
-        pick = jnp.argmin(jnp.where(taken, jnp.inf, landmark_dist[i]), axis=0)
-        taken = taken | (particles.trailing(jnp.arange(n_landmarks), taken.ndim) == pick[None])
-        choice.append(pick)
-    return jnp.stack(choice)
-
-
-def gather_points(points: jax.Array, index: jax.Array) -> jax.Array:
-    """`points[index[i]]` for each i: `[L, 2, *B]` and `[N, *B]` give `[N, 2, *B]`."""
-    return jnp.take_along_axis(points, index[:, None], axis=0)
-
-
-def gather_dist(landmark_dist: jax.Array, index: jax.Array) -> jax.Array:
-    """`landmark_dist[i, index[i]]` for each i: `[N, *B]`."""
-    return jnp.take_along_axis(landmark_dist, index[:, None], axis=1)[:, 0]
-
-
-def unit(v: jax.Array) -> jax.Array:
-    """Unit vectors along axis 1 (zero stays zero)."""
-    norm = jnp.sqrt(jnp.sum(v * v, axis=1, keepdims=True))
-    return v / jnp.maximum(norm, 1e-9)
+_SEQUENCES = np.array(list(itertools.product(range(len(particles.ACTION_NAMES)), repeat=2)), np.int32)
 
 
 def stage_point(landmark: jax.Array, direction: jax.Array) -> jax.Array:
     """The waiting point at STAGE_RADIUS from `landmark`, along `direction`."""
-    return landmark + STAGE_RADIUS * unit(direction)
+    return landmark + STAGE_RADIUS * geometry.unit(direction)
 
 
 def steer(pos: jax.Array, vel: jax.Array, target: jax.Array, physics: particles.PhysicsParams, continuous: bool) -> jax.Array:
@@ -85,8 +57,8 @@ def steer(pos: jax.Array, vel: jax.Array, target: jax.Array, physics: particles.
 
 def assigned_landmarks(landmark_pos: jax.Array, landmark_dist: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Greedy landmark of each agent `[N, *B]`, its position `[N, 2, *B]` and distance `[N, *B]`."""
-    assignment = greedy_assignment(landmark_dist)
-    return assignment, gather_points(landmark_pos, assignment), gather_dist(landmark_dist, assignment)
+    assignment = geometry.greedy_assignment(landmark_dist)
+    return assignment, geometry.gather_points(landmark_pos, assignment), geometry.gather_dist(landmark_dist, assignment)
 
 
 def together(landmark: jax.Array, dist: jax.Array, approach: jax.Array) -> jax.Array:

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.core import particles
-from envs.navigation.scripted import gather_points, unit
+from envs.core.geometry import gather_points, unit
 
 #: Where a pursuer aims, from its food target's centre, in food radii.
 AIM_OFFSET = 0.5

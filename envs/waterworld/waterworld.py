@@ -83,7 +83,7 @@ import numpy as np
 from flax import struct
 
 from envs.core import particles
-from envs.core.environment import Circle, Environment, Metric, Scene, check, check_count, check_fields, check_key
+from envs.core.environment import Circle, Environment, Metric, Scene, check, check_fields
 from envs.navigation.cooperative_navigation import AGENT_COLORS
 from envs.waterworld import scripted
 
@@ -186,6 +186,7 @@ class Waterworld(Environment):
     """Waterworld with any number of pursuers, food and poison targets and sensors."""
 
     action_kinds: ClassVar[tuple[str, ...]] = ("continuous",)
+    action_kinds_reason: ClassVar[str] = " (a 2-D thrust in [-1, 1] per pursuer, as in PettingZoo)"
     n_agents: int = 2
     continuous: bool = True  # continuous actions only: False is refused
     n_food: int = 5
@@ -203,19 +204,8 @@ class Waterworld(Environment):
     #: scripted policy unrolls one team per pursuer and the learners' centralised critics
     #: grow as N^2 (N critics of N observations of 242); 64 is a bound, not a measured limit.
     max_agents: ClassVar[int] = 64
-
-    def __post_init__(self):
-        for field in ("n_agents", "n_food", "n_poison", "n_sensors"):
-            limit = (self.max_agents, "the scripted policy unrolls a loop over pursuers") if field == "n_agents" else (None, "")
-            value = check_count(self.name, field, getattr(self, field), 1, *limit)
-            object.__setattr__(self, field, value)  # plain ints: they decide shapes
-        check(
-            isinstance(self.continuous, bool | np.bool_) and bool(self.continuous),
-            f"{self.name}: actions are continuous only (a 2-D thrust in [-1, 1] per pursuer, as in PettingZoo);"
-            f" continuous must be True, got {self.continuous!r}",
-        )
-        object.__setattr__(self, "continuous", True)
-        self.validate(self.default_params)
+    max_agents_reason: ClassVar[str] = "the scripted policy unrolls a loop over pursuers"
+    counts: ClassVar[tuple[str, ...]] = ("n_food", "n_poison", "n_sensors")
 
     # --- configuration ----------------------------------------------------------------
     @property
@@ -255,12 +245,11 @@ class Waterworld(Environment):
         coords = [jnp.broadcast_to(jnp.asarray(c, jnp.float32), batch_shape) for c in (params.obstacle_x, params.obstacle_y)]
         return jnp.stack(coords)[None]
 
-    # reset and step_env are hundreds of small operations: called eagerly (outside any jit) they
-    # would be dispatched one by one, 8 s for a first reset; so each is one compiled function,
-    # cached on the static configuration (under an outer jit it is inlined as usual).
-    def reset(self, key: jax.Array, params: WaterworldParams | None = None, batch_shape: tuple[int, ...] = ()) -> tuple:
-        check_key(self.name, key)
-        return _compiled_reset(self.static(), key, self.resolve(params), tuple(batch_shape))
+    # reset_env and step_env are hundreds of small operations: called eagerly (outside any jit)
+    # they would be dispatched one by one, 8 s for a first reset; so each is one compiled
+    # function, cached on the static configuration (under an outer jit it is inlined as usual).
+    def reset_env(self, key: jax.Array, params: WaterworldParams, batch_shape: tuple[int, ...]) -> tuple:
+        return _compiled_reset(self.static(), key, params, batch_shape)
 
     def step_env(self, key: jax.Array, state: WaterworldState, actions: jax.Array, params: WaterworldParams) -> tuple:
         return _compiled_step(self.static(), key, state, actions, params)
@@ -275,7 +264,8 @@ class Waterworld(Environment):
         object.__setattr__(bare, "params", None)
         return bare
 
-    def reset_env(self, key: jax.Array, params: WaterworldParams, batch_shape: tuple[int, ...]) -> tuple:
+    def start(self, key: jax.Array, params: WaterworldParams, batch_shape: tuple[int, ...]) -> tuple:
+        """The first observation and state of an episode (compiled by `reset_env`)."""
         n, f, c = self.n_agents, self.n_food, SPAWN_CANDIDATES
         obstacle = self.obstacle(params, batch_shape)
         # One draw for everything (each random call is a loop of its own on the CPU):
@@ -466,7 +456,7 @@ class Waterworld(Environment):
 
 @functools.partial(jax.jit, static_argnums=(0, 3))
 def _compiled_reset(env: Waterworld, key: jax.Array, params: WaterworldParams, batch_shape: tuple[int, ...]) -> tuple:
-    return env.reset_env(key, params, batch_shape)
+    return env.start(key, params, batch_shape)
 
 
 @functools.partial(jax.jit, static_argnums=0)
