@@ -246,8 +246,11 @@ def main() -> None:
             profiles[schedule.name, hidden] = profile(config(schedule, hidden, True, args.frames))
             measured[schedule.name, hidden] = schedule.collection / continuous
             rows.append((schedule.name, hidden, discrete, continuous, peer))
-            print(f"{schedule.name}, {hidden} units: marljax {discrete:,.0f} discrete, {continuous:,.0f} continuous;"
-                  f" BenchMARL {peer:,.0f}", flush=True)
+            print(
+                f"{schedule.name}, {hidden} units: marljax {discrete:,.0f} discrete, {continuous:,.0f} continuous;"
+                f" BenchMARL {peer:,.0f}",
+                flush=True,
+            )
 
     headline = []
     for hidden in HIDDEN:
@@ -276,8 +279,7 @@ def main() -> None:
         "|---|---:|---:|---:|---:|---:|---:|",
         *(f"| {s} | {h} | {d:,.0f} | {c:,.0f} | {p:,.0f} | {c / p:.1f}x | {d / p:.1f}x |" for s, h, d, c, p in rows),
         "",
-        "Against BenchMARL at its faster schedule (the headline; like for like is marljax continuous on the same"
-        " schedule):",
+        "Against BenchMARL at its faster schedule (the headline; like for like is marljax continuous on the same schedule):",
         "",
         *headline,
         "",

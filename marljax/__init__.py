@@ -1,7 +1,7 @@
 """marljax: cooperative multi-agent reinforcement learning with learned communication, in JAX.
 
-    from marljax import TrainConfig, make_train
-    state, metrics = jax.jit(make_train(TrainConfig(env="cn", algo="maddpg")))(jax.random.key(0))
+from marljax import TrainConfig, make_train
+state, metrics = jax.jit(make_train(TrainConfig(env="cn", algo="maddpg")))(jax.random.key(0))
 """
 
 from marljax.algorithms import ALGORITHMS

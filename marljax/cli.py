@@ -139,10 +139,13 @@ class List:
             table.add_row(name, str(env.n_agents), str(env.obs_dim), actions, ", ".join(env.metrics))
         console.print(table)
         table = Table(title="algorithms")
-        table.add_column("name")
-        table.add_column("what")
+        for column in ("name", "what", "any number of agents (default settings)"):
+            table.add_column(column)
+        default = TrainConfig()
         for algorithm in algorithms.ALGORITHMS.values():
-            table.add_row(algorithm.name, algorithm.summary)
+            config = default.replace(algo=algorithm.name)
+            free = algorithm.agent_count_free(config, config.settings())
+            table.add_row(algorithm.name, algorithm.summary, "yes" if free else "no")
         console.print(table)
 
 

@@ -156,7 +156,7 @@ class TrainConfig:
         groups = {name: record.pop(name) for name in _groups() if isinstance(record.get(name), dict)}
         config = cls(**{k: value(v) for k, v in record.items() if k in _hints()})
         flat = {k: value(v) for k, v in record.items() if k not in _hints()}
-        for group, values in groups.items():
+        for values in groups.values():
             flat.update({k: value(v) for k, v in values.items()})
         return config.replace(**flat)
 

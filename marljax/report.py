@@ -60,8 +60,8 @@ def write_evaluation(
     json_path, table_path = run_dir / f"{name}.json", run_dir / f"{name}.md"
     json_path.write_text(json.dumps(record, indent=2) + "\n")
     table_path.write_text(
-        f"Evaluation of {algo} on {env.name} ({env.n_agents} agents): {n_episodes} episodes per seed, seeds {seeds}, greedy policy.\n\n"
-        + table(env, algo, summary)
+        f"Evaluation of {algo} on {env.name} ({env.n_agents} agents):"
+        f" {n_episodes} episodes per seed, seeds {seeds}, greedy policy.\n\n" + table(env, algo, summary)
     )
     return json_path, table_path
 

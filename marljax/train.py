@@ -357,7 +357,9 @@ def update_actor(learner: Learner, state: TrainState, batch: objectives.Replay, 
         return jnp.sum(per_agent), per_agent
 
     (_, actor_losses), grads = jax.value_and_grad(loss, has_aux=True)(state.actor)
-    actor, actor_opt = _optimize(learner.config, grads, state.actor_opt, state.actor, state.hparams.lr_actor, networks.actor_per_agent)
+    actor, actor_opt = _optimize(
+        learner.config, grads, state.actor_opt, state.actor, state.hparams.lr_actor, networks.actor_per_agent
+    )
     return state.replace(actor=actor, actor_opt=actor_opt), {"actor_loss": jnp.mean(actor_losses)}
 
 
@@ -567,7 +569,7 @@ def make_buffer(config: TrainConfig, sequence_length: int) -> Any:
         sample_sequence_length=sequence_length,
         period=1,
         min_length_time_axis=sequence_length,
-        max_size=config.buffer_size,
+        max_length_time_axis=config.buffer_size // config.n_envs,  # buffer_size transitions in all
     )
 
 
@@ -619,33 +621,11 @@ class Trainer:
     greedy_policy: Callable[..., envs.RecurrentPolicy]
     """`(actor_params, message_noise=0.0, env=None) -> envs.RecurrentPolicy`."""
 
-    @property
-    def config(self) -> TrainConfig:
-        return self.learner.config
-
-    @property
-    def derived(self) -> Derived:
-        return self.learner.derived
-
-    @property
-    def env(self) -> Any:
-        return self.learner.env
-
-    @property
-    def venv(self) -> envs.VecEnv:
-        return self.learner.venv
-
-    @property
-    def networks(self) -> algorithms.ActorCritic:
-        return self.learner.networks
-
-    @property
-    def head(self) -> ActionHead:
-        return self.learner.head
-
-    @property
-    def buffer(self) -> Any:
-        return self.learner.buffer
+    def __getattr__(self, name: str) -> Any:
+        """The learner's parts as the trainer's own: `trainer.config`, `.env`, `.networks`, ..."""
+        if name == "learner":  # missing only while a copy is being built
+            raise AttributeError(name)
+        return getattr(self.learner, name)
 
     def init_actor(self, key: jax.Array) -> Any:
         """Actor parameters as `init` makes them (their shapes, for loading trained ones)."""

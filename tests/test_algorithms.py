@@ -1,7 +1,6 @@
 """The communication methods' networks: MD-MADDPG's memory (hand-computed), its
 ablations, its gradients; CommNet's averaging; MAAC's attention and objective."""
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np

@@ -8,25 +8,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from marljax import algorithms
-from marljax.config import TrainConfig
+from marljax import algorithms, objectives
 from marljax.train import make_trainer
-from tests import toys
+from tests import conftest, toys
 
 NAMES = [*algorithms.ALGORITHMS, *toys.TOYS]
-TINY = TrainConfig(
-    env="cn",
-    n_agents=3,
-    total_steps=900,
-    learning_starts=300,
-    eval_every=600,
-    buffer_size=1_000,
-    batch_size=16,
-    eval_episodes=2,
-    episode_length=10,
-    actor_hidden=(8,),
-    critic_hidden=(8,),
-).replace(encoder_hidden=(8,), embedding_size=4, context_size=4, memory_size=4, action_hidden=(8,), attention_heads=2)
+TINY = (
+    conftest.TINY.replace(n_agents=3, total_steps=900, learning_starts=300, eval_every=600, buffer_size=1_000)
+    .replace(batch_size=16, eval_episodes=2, episode_length=10, actor_hidden=(8,), critic_hidden=(8,), encoder_hidden=(8,))
+    .replace(embedding_size=4, context_size=4, memory_size=4, action_hidden=(8,), attention_heads=2)
+)
 
 
 @pytest.fixture(autouse=True)
@@ -80,6 +71,22 @@ def test_carry_and_context_keep_their_shapes_and_step_traces_once(name):
         assert jax.tree.map(jnp.shape, context) == shapes
 
 
+def summed_losses(trainer, state, replay, key):
+    """(actor loss of actor params, critic loss of critic params), summed over agents, as the
+    learner's update minimises them on `replay`."""
+    learner, objective = trainer.learner, trainer.learner.algorithm.objective
+    networks, head, hparams = learner.networks, learner.head, state.hparams
+
+    def actor_loss(params):
+        return jnp.sum(objective.actor_loss(networks, head, replay, params, state.critic, key, hparams))
+
+    def critic_loss(params):
+        target = objective.critic_target(networks, head, replay, state.target_actor, state.target_critic, key, hparams)
+        return jnp.sum(objectives.critic_loss(networks, replay, params, target)[0])
+
+    return actor_loss, critic_loss
+
+
 def _every_leaf_moves(grads) -> list[str]:
     """The paths of parameter arrays whose gradient is zero everywhere (or not finite)."""
     bad = []
@@ -93,24 +100,12 @@ def _every_leaf_moves(grads) -> list[str]:
 @pytest.mark.parametrize("name", NAMES)
 def test_finite_gradients_reach_every_parameter_group(name):
     trainer, state = warmed_up(name)
-    learner, objective = trainer.learner, trainer.learner.algorithm.objective
     replay = trainer.replay(batch_of(trainer, state))
     key = jax.random.key(2)
-
-    def actor_loss(params):
-        return jnp.sum(objective.actor_loss(learner.networks, learner.head, replay, params, state.critic, key, state.hparams))
-
-    def critic_loss(params):
-        target = objective.critic_target(
-            learner.networks, learner.head, replay, state.target_actor, state.target_critic, key, state.hparams
-        )
-        return jnp.sum((learner.networks.q(params, replay.batch.obs, jnp.broadcast_to(
-            replay.batch.action[:, None], replay.batch.action.shape[:2] + replay.batch.action.shape[1:]
-        ), replay.masks) - target) ** 2)
-
+    actor_loss, critic_loss = summed_losses(trainer, state, replay, key)
     assert _every_leaf_moves(jax.grad(actor_loss)(state.actor)) == [], "actor"  # message heads included
     assert _every_leaf_moves(jax.grad(critic_loss)(state.critic)) == [], "critic"
-    for model in learner.networks.auxiliary:
+    for model in trainer.networks.auxiliary:
         grads = jax.grad(lambda p, model=model: model.loss(p, state.actor, replay, key)[0])(state.auxiliary[model.name])
         assert _every_leaf_moves(grads) == [], model.name
 
@@ -137,8 +132,22 @@ def test_parameters_independent_of_n_trained_at_3_run_at_6(name, changes):
 
 
 def test_parameters_that_hold_n_refuse_another_n():
-    trainer, state = warmed_up("maddpg")
+    # Checked before anything is traced: no parameters are needed to be refused.
+    waterworld = TINY.replace(algo="maddpg", env="waterworld")
     with pytest.raises(ValueError, match="hold 3 agents with these settings, so they cannot run 4"):
-        trainer.evaluate(state.actor, jax.random.key(0), 2, env=TINY.replace(n_agents=4).make_env())
+        make_trainer(waterworld).evaluate(None, jax.random.key(0), 2, env=waterworld.replace(n_agents=4).make_env())
     with pytest.raises(ValueError, match="was trained on cn \\(observations of 18"):
-        trainer.evaluate(state.actor, jax.random.key(0), 2, env=TINY.replace(env="waterworld").make_env())
+        make_trainer(TINY).evaluate(None, jax.random.key(0), 2, env=waterworld.make_env())
+
+
+def test_an_inactive_agent_gets_no_gradient():
+    """MADDPG's per-agent actors and critics on a minibatch in which agent 2 never acts: its
+    parameters get exactly zero gradient from both losses, and the others' do not."""
+    trainer, state = warmed_up("maddpg", env="fading_cn")
+    batch = batch_of(trainer, state)
+    inactive = batch.masks["active"].at[:, 2].set(False)
+    replay = trainer.replay(batch.replace(masks={"active": inactive}, next_masks={"active": inactive}))
+    actor_loss, critic_loss = summed_losses(trainer, state, replay, jax.random.key(2))
+    for grads in (jax.grad(actor_loss)(state.actor), jax.grad(critic_loss)(state.critic)):
+        for g in jax.tree.leaves(grads):  # per-agent parameters: the agent axis first
+            assert np.all(np.asarray(g[2]) == 0) and np.any(np.asarray(g[:2]) != 0)

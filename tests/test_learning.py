@@ -1,7 +1,6 @@
 """MADDPG and MD-MADDPG learn Cooperative Navigation with two agents within a CI budget,
 and a learner with a broken critic target does not pass the same bar."""
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np

@@ -36,3 +36,19 @@ def test_actor_loss_ascends_q_and_penalises_large_outputs():
     q = jnp.array([[1.0, 2.0], [3.0, 4.0]])
     out = jnp.ones((2, 2, 5)) * jnp.array([1.0, 2.0])[None, :, None]
     np.testing.assert_allclose(losses.actor_loss(q, out, 0.5), [-2.0 + 0.5 * 1.0, -3.0 + 0.5 * 4.0])
+
+
+def test_inactive_agents_give_no_td_error_policy_gradient_or_bootstrap():
+    active = jnp.array([[True, False], [True, True], [True, False]])  # agent 1 acts in the middle transition only
+    q = jnp.array([[1.0, 5.0], [3.0, 2.0], [2.0, 7.0]])
+    target = jnp.zeros((3, 2))
+    np.testing.assert_allclose(losses.critic_loss(q, target, active), [(1 + 9 + 4) / 3, 4.0], rtol=1e-6)
+    out = jnp.ones((3, 2, 5))
+    np.testing.assert_allclose(losses.actor_loss(q, out, 0.0, active), [-2.0, -2.0])
+    next_active = jnp.array([[True, False], [True, True], [False, False]])
+    y = losses.td_target(jnp.ones((3, 2)), jnp.zeros(3, bool), jnp.full((3, 2), 10.0), 0.5, next_active)
+    np.testing.assert_allclose(y, [[6.0, 1.0], [6.0, 6.0], [1.0, 1.0]])
+    # Every agent inactive everywhere: zero loss, not a division by zero.
+    np.testing.assert_allclose(losses.critic_loss(q, target, jnp.zeros((3, 2), bool)), [0.0, 0.0])
+    # All active is the plain mean.
+    np.testing.assert_allclose(losses.critic_loss(q, target, jnp.ones((3, 2), bool)), losses.critic_loss(q, target))

@@ -13,6 +13,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+import tyro
 
 from marljax import cli
 from marljax.checkpoint import Checkpointer
@@ -140,3 +141,29 @@ def test_cli_eval_rewrites_the_table(finished, capsys, tmp_path):
     assert json.loads((tmp_path / "copy" / "eval.json").read_text())["episodes_per_seed"] == 8
     with pytest.raises(SystemExit, match="message_noise needs an algorithm whose agents exchange messages; maddpg"):
         cli.main(["eval", str(tmp_path / "copy"), "--message-noise", "1.0"])
+    # CN's observations grow with N (the N-independent case is tests/test_conformance.py's).
+    with pytest.raises(SystemExit, match="trained on cn \\(observations of 12, actions of 5\\); cn has observations of 18"):
+        cli.main(["eval", str(tmp_path / "copy"), "--n-agents", "3"])
+
+
+def test_cli_algorithm_settings_keep_their_flags_in_groups(capsys):
+    parsed = tyro.cli(cli.Train, args=["--algo", "md_maddpg", "--memory-size", "7", "--comm-steps", "3"])
+    assert parsed.config.md_maddpg.memory_size == 7 and parsed.config.commnet.comm_steps == 3
+    with pytest.raises(SystemExit):
+        tyro.cli(cli.Train, args=["--help"])
+    help_text = capsys.readouterr().out
+    assert "md-maddpg options" in help_text and "maac options" in help_text and "--memory-size" in help_text
+
+
+def test_a_run_folder_written_before_the_settings_groups_evaluates_to_its_numbers(tmp_path):
+    """tests/data/old_md_maddpg_run was written by commit 9b7e9f2 (flat MD-MADDPG fields in
+    config.json, a train state without masks or auxiliary models); `marljax eval` reads its
+    actors and reproduces the evaluation that commit wrote."""
+    run_dir = tmp_path / "old"
+    shutil.copytree(Path(__file__).parent / "data" / "old_md_maddpg_run", run_dir)
+    written = json.loads((run_dir / "eval.json").read_text())
+    assert "memory_size" in json.loads((run_dir / "config.json").read_text())  # the old layout
+    cli.main(["eval", str(run_dir)])
+    again = json.loads((run_dir / "eval.json").read_text())
+    for name, metric in written["metrics"].items():
+        np.testing.assert_allclose(again["metrics"][name]["per_seed_mean"], metric["per_seed_mean"], rtol=1e-6, err_msg=name)

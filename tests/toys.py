@@ -46,7 +46,10 @@ def build_delayed(obs_dim: int, action_size: int, config: Any, settings: Any) ->
         keys = jax.random.split(key, 3)
         n = obs.shape[-2]
         received = jnp.zeros((n, MESSAGE))
-        params = {"sender": sender.init(keys[0], obs, received), "actor": actor.init(keys[1], jnp.concatenate([obs, received], -1))}
+        params = {
+            "sender": sender.init(keys[0], obs, received),
+            "actor": actor.init(keys[1], jnp.concatenate([obs, received], -1)),
+        }
         return params, critic.init(keys[2], obs, action_size)
 
     def send(params, obs, messages, masks):

@@ -238,7 +238,7 @@ class Experiment:
     def memory(self) -> None:
         sizes, means, stds = [], [], []
         for size in self.budget.memory_sizes:
-            default = self.budget.config("swapping_cn", "md_maddpg").memory_size
+            default = self.budget.config("swapping_cn", "md_maddpg").md_maddpg.memory_size
             tag = "" if size == default else f"memory_{size}"  # the default size is table 3.1's run
             record = self.cell("swapping_cn", "md_maddpg", tag=tag, memory_size=size)
             sizes.append(size)

@@ -82,7 +82,7 @@ class Budget:
             eval_episodes=self.eval_episodes,
             final_eval_episodes=max(1, self.final_episodes // self.seeds),
         )
-        return config.replace(**self.sizes, **changes)
+        return config.replace(**{**self.sizes, **changes})
 
 
 BUDGETS: dict[str, Budget] = {

@@ -20,8 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from envs.evaluation import play
 from envs.core.wrappers import unwrapped
+from envs.evaluation import play
 from marljax.train import Trainer, batched_carry, env_masks
 
 

@@ -5,15 +5,16 @@ Each is a choice of actor and critic networks (`common.ActorCritic`), of its own
 objective (`marljax.objectives`): the DDPG family's deterministic policy gradient
 (eq. 3.9-3.10) or MAAC's soft actor-critic.
 
-| name | actor | critic | objective | settings | replay |
-| --- | --- | --- | --- | --- | --- |
-| `ddpg` | own observation | own observation and action | deterministic | none | transitions |
-| `maddpg` | own observation | all observations and actions | deterministic | none | transitions |
-| `ma_maddpg` | all observations | all observations and actions | deterministic | none | transitions |
-| `md_maddpg` | own observation and the shared memory | all observations and actions | deterministic | `md_maddpg` | transitions, with the memory each agent read |
-| `commnet` | own observation, hidden states averaged over agents | all observations and actions | deterministic | `commnet` | transitions |
-| `maac` | own observation | attention over the others | soft | `maac` | transitions |
+| name | actor | critic | objective | settings |
+| --- | --- | --- | --- | --- |
+| `ddpg` | own observation | own observation and action | deterministic | none |
+| `maddpg` | own observation | all observations and actions | deterministic | none |
+| `ma_maddpg` | all observations | all observations and actions | deterministic | none |
+| `md_maddpg` | own observation and the shared memory | all observations and actions | deterministic | `md_maddpg` |
+| `commnet` | own observation, hidden states averaged over agents | all observations and actions | deterministic | `commnet` |
+| `maac` | own observation | attention over the others | soft | `maac` |
 
+Every one of them replays single transitions (MD-MADDPG with the memory each agent read).
 Only CommNet without agent ids (`--agent-ids False`) has actor parameters independent of
 the number of agents among these.
 """
@@ -32,7 +33,7 @@ ALGORITHMS: dict[str, Algorithm] = {
         ),
         Algorithm(
             "maddpg",
-            "MADDPG: centralised critics see all observations and actions (eq. 3.9-3.10)",
+            "MADDPG: centralised critics see all obs. and actions (eq. 3.9-3.10)",
             maddpg.maddpg,
             objectives.DETERMINISTIC,
         ),

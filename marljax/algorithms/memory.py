@@ -181,9 +181,7 @@ def build(obs_dim: int, action_size: int, config: Any, settings: MemorySettings)
 
         per_agent = None if shared else params
         # Unrolled: N is a handful of agents, and straight-line code leaves XLA free to fuse across turns.
-        memory, (out, memories, reads, writes) = jax.lax.scan(
-            turn, memory, (per_agent, inputs(obs), keys, active), unroll=True
-        )
+        memory, (out, memories, reads, writes) = jax.lax.scan(turn, memory, (per_agent, inputs(obs), keys, active), unroll=True)
         return out, memories, reads, writes, memory
 
     def step(params, obs, memory, masks, key=None, message_noise=0.0):
