@@ -106,10 +106,13 @@ class Checkpointer:
         if step is None:
             raise ValueError(f"no checkpoint in {self.directory}")
         abstract = {"actor": jax.tree.map(ocp.utils.to_shape_dtype_struct, like)}
+        here = jax.sharding.SingleDeviceSharding(jax.devices()[0])  # an evaluation's actors live on one device
+        restore_args = jax.tree.map(lambda _: ocp.ArrayRestoreArgs(sharding=here), abstract)
         path = self.directory / str(step) / "default"
         try:
             with ocp.PyTreeCheckpointer() as reader:
-                restored = reader.restore(path, args=ocp.args.PyTreeRestore(item=abstract, partial_restore=True))
+                args = ocp.args.PyTreeRestore(item=abstract, restore_args=restore_args, partial_restore=True)
+                restored = reader.restore(path, args=args)
         except Exception as error:  # orbax raises many kinds; all mean the same to the user
             raise ValueError(
                 f"cannot read the actors of the checkpoint at {path.parent}: it is damaged or was written by another"

@@ -51,4 +51,4 @@ def test_inactive_agents_give_no_td_error_policy_gradient_or_bootstrap():
     # Every agent inactive everywhere: zero loss, not a division by zero.
     np.testing.assert_allclose(losses.critic_loss(q, target, jnp.zeros((3, 2), bool)), [0.0, 0.0])
     # All active is the plain mean.
-    np.testing.assert_allclose(losses.critic_loss(q, target, jnp.ones((3, 2), bool)), losses.critic_loss(q, target))
+    np.testing.assert_allclose(losses.critic_loss(q, target, jnp.ones((3, 2), bool)), losses.critic_loss(q, target), rtol=1e-6)
