@@ -8,7 +8,7 @@ measurement runs in a fresh Python process on one tree or the other, in alternat
 A measurement is `train_throughput.marljax_seconds` of that tree: frames per second of
 one whole evaluation period of training (collection, update rounds, evaluation) after the
 warm-up, compilation excluded, best of 2; the reported figure is the best of `--rounds`
-processes. MADDPG and MD-MADDPG on Cooperative Navigation with 2 agents (chapter 3), the
+processes, the order of the trees swapped from round to round. MADDPG and MD-MADDPG on Cooperative Navigation with 2 agents (chapter 3), the
 thesis schedule (10 environments, an update round every 100 frames, minibatches of 1,024)
 and 64-unit networks (MD-MADDPG: encoder 64, M = H = E = 32, action selector 64), the
 reduced budget's. Writes benchmarks/results/before_after.md.
@@ -91,8 +91,9 @@ def main() -> None:
         trees = {"base": Path(folder) / "tree", "current": ROOT}
         fps = {(tree, algo): [] for tree in trees for algo in ALGORITHMS}
         for round_ in range(args.rounds):
+            order = list(trees.items()) if round_ % 2 == 0 else list(trees.items())[::-1]  # neither tree always first
             for algo in ALGORITHMS:
-                for tree, path in trees.items():
+                for tree, path in order:
                     fps[tree, algo].append(measure(path, algo, args.frames))
                     print(f"round {round_ + 1}: {tree} {algo} {fps[tree, algo][-1]:,.0f} frames/s", flush=True)
     rows = []
@@ -109,7 +110,7 @@ def main() -> None:
         " an update round every 100 frames, minibatches of 1,024), 64-unit networks (MD-MADDPG: encoder 64,"
         f" M = H = E = 32, action selector 64); frames per second of one training period of {args.frames:,} frames"
         f" after a {WARMUP:,}-frame warm-up, compilation excluded, best of 2 within a process and best of"
-        f" {args.rounds} processes per tree, the trees in alternation.",
+        f" {args.rounds} processes per tree, the trees in alternation (base first in odd rounds, current first in even ones).",
         "",
         "| algorithm | base frames / s | current frames / s | current / base | base, every process | current, every process |",
         "|---|---:|---:|---:|---|---|",
