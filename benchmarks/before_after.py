@@ -9,9 +9,9 @@ A measurement is `train_throughput.marljax_seconds` of that tree: frames per sec
 one whole evaluation period of training (collection, update rounds, evaluation) after the
 warm-up, compilation excluded, best of 2; the reported figure is the best of `--rounds`
 processes, the order of the trees swapped from round to round. MADDPG and MD-MADDPG on
-Cooperative Navigation with 2 agents (chapter 3), the thesis schedule (10 environments, an update round every 100 frames, minibatches of 1,024)
-and 64-unit networks (MD-MADDPG: encoder 64, M = H = E = 32, action selector 64), the
-reduced budget's. Writes benchmarks/results/before_after.md.
+Cooperative Navigation with 2 agents (chapter 3), the thesis schedule (10 environments,
+an update round every 100 frames, minibatches of 1,024) and 64-unit networks (MD-MADDPG:
+encoder 64, M = H = E = 32, action selector 64), the reduced budget's. Writes benchmarks/results/before_after.md.
 """
 
 from __future__ import annotations
