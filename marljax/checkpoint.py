@@ -88,7 +88,8 @@ class Checkpointer:
             then = f"resumes from step {max(earlier)}" if earlier else "starts the run again"
             raise ValueError(
                 f"cannot read the checkpoint at {self.directory / str(step)}: it is damaged or was written by another"
-                f" config ({type(error).__name__}: {str(error)[:300]}); deleting that folder {then}"
+                f" config or an earlier version of marljax ({type(error).__name__}: {str(error)[:300]}); deleting that"
+                f" folder {then} (`marljax eval` still reads the actors of an earlier version's checkpoint)"
             ) from error
         finally:
             absl_logging.set_verbosity(verbosity)
