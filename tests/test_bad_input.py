@@ -257,3 +257,8 @@ def test_nan_continuous_actions_are_refused_eagerly_and_not_checked_under_jit():
         env.step(key, state, jnp.zeros((2, 2), jnp.int32))
     obs, *_ = jax.jit(env.step)(key, state, bad)  # documented: no check in the compiled step
     assert obs.shape == (2, env.obs_dim)
+
+
+def test_an_unknown_setting_name_is_refused_by_replace(tiny):
+    with pytest.raises(ValueError, match="TrainConfig has no field or algorithm setting 'memory_sise'"):
+        tiny.replace(memory_sise=3)
