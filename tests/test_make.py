@@ -1,10 +1,14 @@
 """The registry and bad input: clear errors that say what is allowed."""
 
+import dataclasses
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 import pytest
 
 import envs
+from envs import registry
 
 
 def test_names_lists_the_chapter_3_tasks():
@@ -21,6 +25,25 @@ def test_unknown_setting_lists_the_allowed_ones():
         envs.make("cn", n_agent=3)
     with pytest.raises(ValueError, match="unknown setting.*sync_bonus"):
         envs.make("cn", sync_bonus=2.0)  # a Sync CN parameter is not a CN one
+
+
+def test_presets_set_the_team_size(monkeypatch):
+    """`make(name, preset=...)` picks a team size from the class's `presets`."""
+
+    @dataclasses.dataclass(frozen=True)
+    class WithPresets(envs.navigation.CooperativeNavigation):
+        name: ClassVar[str] = "cn_with_presets"
+        presets: ClassVar[dict[str, int]] = {"basic": 3, "scalable": 10}
+
+    monkeypatch.setitem(registry._REGISTRY, WithPresets.name, WithPresets)
+    assert envs.make("cn_with_presets", preset="scalable").n_agents == 10
+    assert envs.make("cn_with_presets", preset="basic", auto_reset=False, max_steps=25).n_agents == 3
+    with pytest.raises(ValueError, match=r"unknown preset 'large'; allowed: basic \(3 agents\), scalable \(10 agents\)"):
+        envs.make("cn_with_presets", preset="large")
+    with pytest.raises(ValueError, match="either preset or n_agents, not both"):
+        envs.make("cn_with_presets", preset="basic", n_agents=3)
+    with pytest.raises(ValueError, match="cn has no presets; set n_agents instead"):
+        envs.make("cn", preset="basic")
 
 
 def test_overrides_reach_the_default_params():
