@@ -8,11 +8,13 @@ from typing import Any
 from envs.core.environment import Environment
 from envs.core.wrappers import AutoReset
 from envs.navigation import CooperativeNavigation, PartiallyObservableCN, SequentialCN, SwappingCN, SyncCN
+from envs.navigation.navigation_control import NavigationControl
 from envs.waterworld import Waterworld
 
 _REGISTRY: dict[str, type[Environment]] = {
     cls.name: cls for cls in (CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN, Waterworld)
 }
+_REGISTRY[NavigationControl.name] = NavigationControl  # chapter 4
 
 
 def names() -> tuple[str, ...]:

@@ -1,4 +1,4 @@
-"""The chapter 3 navigation tasks: Cooperative Navigation and its variants."""
+"""The navigation tasks: Cooperative Navigation and its chapter 3 variants, and chapter 4's Navigation Control."""
 
 from envs.navigation.cooperative_navigation import (
     CooperativeNavigation,
@@ -7,9 +7,11 @@ from envs.navigation.cooperative_navigation import (
     PartiallyObservableCN,
 )
 from envs.navigation.coordination import SequentialCN, SwappingCN, SyncCN
+from envs.navigation.navigation_control import NavigationControl
 
 __all__ = [
     "CooperativeNavigation",
+    "NavigationControl",
     "NavigationParams",
     "NavigationState",
     "PartiallyObservableCN",

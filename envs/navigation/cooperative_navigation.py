@@ -139,6 +139,9 @@ class CooperativeNavigation(Environment):
     max_agents_reason: ClassVar[str] = "the N (N - 1) / 2 pair interactions are unrolled: compile time grows as N^2"
     action_names: ClassVar[tuple[str, ...]] = particles.ACTION_NAMES
     task_obs_dim: ClassVar[int] = 0
+    #: mpe2's communication channels of the other agents (2 (N - 1) columns, always zero:
+    #: the agents are silent), kept so that observations equal mpe2's.
+    comm_channels: ClassVar[bool] = True
     spread_landmarks: ClassVar[bool] = False  # mpe2's spawn: landmarks may fall on top of each other
 
     # --- configuration ----------------------------------------------------------------
@@ -148,7 +151,8 @@ class CooperativeNavigation(Environment):
 
     @property
     def obs_dim(self) -> int:
-        return 4 + 2 * self.n_landmarks + 4 * (self.n_agents - 1) + self.task_obs_dim
+        per_other = 4 if self.comm_channels else 2
+        return 4 + 2 * self.n_landmarks + per_other * (self.n_agents - 1) + self.task_obs_dim
 
     def validate(self, params: NavigationParams) -> None:
         p, name = params, self.name
@@ -240,8 +244,9 @@ class CooperativeNavigation(Environment):
             state.agent_pos,
             landmarks.reshape((n, 2 * self.n_landmarks) + batch_shape),
             others.reshape((n, 2 * (n - 1)) + batch_shape),
-            jnp.zeros((n, 2 * (n - 1)) + batch_shape, state.agent_pos.dtype),  # silent agents' channels
         ]
+        if self.comm_channels:
+            parts.append(jnp.zeros((n, 2 * (n - 1)) + batch_shape, state.agent_pos.dtype))
         if self.task_obs_dim:
             parts.append(self.task_features(state, geom, params))
         return jnp.concatenate(parts, axis=1)
@@ -278,10 +283,13 @@ class CooperativeNavigation(Environment):
         circles = [Circle(*agent, float(params.agent_size), color) for agent, color in zip(agents, colors)]
         if np.isfinite(params.vision_radius):
             circles += [Circle(*agent, float(params.vision_radius), color, dashed=True) for agent, color in zip(agents, colors)]
-        circles += [  # drawn last: an occupied landmark lies under an agent
+        marks = [
             Circle(*landmark, float(params.landmark_size), OCCUPIED_COLOR if held else LANDMARK_COLOR)
             for landmark, held in zip(landmarks, occupied)
         ]
+        # The smaller kind is drawn on top, so that an agent on its landmark hides neither
+        # (CN: landmarks of 0.05 over agents of 0.15); at equal sizes the agents.
+        circles = circles + marks if params.landmark_size < params.agent_size else marks + circles
         circles += self.task_circles(state, params, colors)
         return Scene(tuple(circles), f"t = {int(state.time)}" + self.task_caption(state, params))
 
