@@ -8,10 +8,15 @@ from typing import Any
 from envs.core.environment import Environment
 from envs.core.wrappers import AutoReset
 from envs.navigation import CooperativeNavigation, PartiallyObservableCN, SequentialCN, SwappingCN, SyncCN
+from envs.swarm import FormationControl, LineControl, PackControl
 from envs.waterworld import Waterworld
 
 _REGISTRY: dict[str, type[Environment]] = {
-    cls.name: cls for cls in (CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN, Waterworld)
+    cls.name: cls
+    for cls in (
+        *(CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN, Waterworld),
+        *(FormationControl, LineControl, PackControl),
+    )
 }
 
 
@@ -38,11 +43,14 @@ def _replace(params: Any, path: str, value: Any) -> Any:
     return params.replace(**{head: value})
 
 
-def make(name: str, auto_reset: bool = True, **overrides: Any) -> Environment | AutoReset:
+def make(name: str, auto_reset: bool = True, preset: str | None = None, **overrides: Any) -> Environment | AutoReset:
     """The environment `name`, with `overrides` of its configuration and default params.
 
     Configuration fields (`n_agents`, `continuous`) decide shapes; every other override
     sets a field of the environment's default params (physics included, e.g. `dt`).
+    `preset` names one of the class's `presets` (the team sizes of the thesis's basic
+    and scalable versions: `make("line_control", preset="scalable")` has 10 agents);
+    it sets `n_agents`, so the two are not given together.
     Values are checked here, with a message that says what is allowed. With
     `auto_reset` (the default) `step` starts a new episode where one ends.
     """
@@ -51,6 +59,13 @@ def make(name: str, auto_reset: bool = True, **overrides: Any) -> Environment | 
     if not isinstance(auto_reset, bool):
         raise ValueError(f"auto_reset must be True or False, got {auto_reset!r}")
     cls = _REGISTRY[name]
+    if preset is not None:
+        available = ", ".join(f"{key} ({n} agents)" for key, n in cls.presets.items()) or "none"
+        if not isinstance(preset, str) or preset not in cls.presets:
+            raise ValueError(f"{name}: unknown preset {preset!r}; available: {available}")
+        if "n_agents" in overrides:
+            raise ValueError(f"{name}: give preset ({preset!r}: {cls.presets[preset]} agents) or n_agents, not both")
+        overrides = {**overrides, "n_agents": cls.presets[preset]}
     config = {f.name for f in dataclasses.fields(cls)} - {"params"}
     paths = _param_paths(cls.params_type)
     unknown = set(overrides) - config - set(paths)

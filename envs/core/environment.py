@@ -121,6 +121,9 @@ class Environment(abc.ABC):
     max_agents: ClassVar[int | None] = None  # see each environment's docstring for why
     max_agents_reason: ClassVar[str] = ""  # why, said when n_agents exceeds it
     counts: ClassVar[tuple[str, ...]] = ()  # other configuration fields that are counts >= 1
+    #: Named team sizes, `envs.make(name, preset=...)`: preset -> n_agents (the thesis's
+    #: basic and scalable versions of a task); empty where the thesis names none.
+    presets: ClassVar[Mapping[str, int]] = {}
     param_defaults: ClassVar[dict] = {}  # where this environment's defaults differ from params_type's
     n_agents: int
     continuous: bool

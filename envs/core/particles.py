@@ -38,6 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from envs.core.environment import check
+
 #: Discrete MPE actions, in index order, and the unit force of each: no-op, -x, +x, -y, +y.
 ACTION_NAMES = ("no-op", "left", "right", "down", "up")
 DIRECTIONS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.float32)
@@ -156,3 +158,13 @@ def distances(a: jax.Array, b: jax.Array) -> jax.Array:
     """Distances `[A, C, *B]` between every point of `a` `[A, 2, *B]` and of `b` `[C, 2, *B]`."""
     delta = a[:, None] - b[None, :]
     return jnp.sqrt(jnp.sum(delta * delta, axis=2))
+
+
+def check_physics(name: str, physics: PhysicsParams) -> None:
+    """Raises ValueError, saying what is allowed, for out-of-range MPE constants."""
+    check(physics.dt > 0, f"{name}: dt must be > 0, got {physics.dt}")
+    check(0 <= physics.damping < 1, f"{name}: damping must be in [0, 1), got {physics.damping}")
+    check(physics.contact_force >= 0, f"{name}: contact_force must be >= 0, got {physics.contact_force}")
+    check(physics.contact_margin > 0, f"{name}: contact_margin must be > 0, got {physics.contact_margin}")
+    check(physics.accel > 0, f"{name}: accel must be > 0, got {physics.accel}")
+    check(physics.mass > 0, f"{name}: mass must be > 0, got {physics.mass}")
