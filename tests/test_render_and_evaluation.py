@@ -28,9 +28,13 @@ def test_any_episode_renders_to_a_gif(name, tmp_path):
         for index in (0, gif.n_frames - 1):
             gif.seek(index)
             frames.append(np.asarray(gif.convert("RGB")))
-    for frame in frames:  # every agent is drawn, in its own colour
-        for i in range(env.n_agents):
-            assert agent_pixels(frame, AGENT_COLORS[i]) > 100, f"agent {i} not drawn"
+    # Every agent is drawn, in its own colour (the swarm tasks' leaders share one red). Line
+    # Control's agents, of size 0.03, cover about 70 pixels.
+    raw = unwrapped(env)
+    colors = raw.agent_colors() if hasattr(raw, "agent_colors") else AGENT_COLORS[: env.n_agents]
+    for frame in frames:
+        for i, color in enumerate(colors):
+            assert agent_pixels(frame, color) > 20, f"agent {i} not drawn"
     assert (frames[0][CAPTION_HEIGHT:] != frames[1][CAPTION_HEIGHT:]).any()  # the agents moved
 
 

@@ -183,10 +183,10 @@ class SwarmControl(Environment):
         size = float(params.agent_size)
         agents = [Circle(*p, size, color) for p, color in zip(np.asarray(state.agent_pos), self.agent_colors())]
         landmarks = [Circle(*p, float(params.landmark_size), LANDMARK_COLOR) for p in np.asarray(state.landmark_pos)]
-        return Scene(tuple(self.scene_marks(state, params) + agents + landmarks), f"t = {int(state.time)}")
+        return Scene(tuple(agents + self.scene_marks(state, params) + landmarks), f"t = {int(state.time)}")
 
     def scene_marks(self, state: SwarmState, params: SwarmParams) -> list[Circle]:
-        """Marks drawn under the agents (goal points)."""
+        """Dashed marks drawn over the agents (goal points)."""
         return []
 
 
