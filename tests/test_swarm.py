@@ -19,47 +19,49 @@ from envs.core.wrappers import unwrapped
 from envs.swarm import SwarmState
 from envs.swarm.control import line_end
 
-TOLERANCE = 1e-5
 REFERENCES = {"formation_control": simple_formation_v2, "line_control": simple_line_v2}
 
 
 @functools.cache
-def compiled(name: str, n_agents: int):
-    """(environment without auto-reset, jitted step, jitted scripted policy), built once."""
+def compiled(name: str, n_agents: int, x64: bool = False):
+    """(environment without auto-reset, jitted step, jitted scripted policy), built once per
+    precision (a jitted function traces again under `jax.enable_x64`)."""
     env = envs.make(name, n_agents=n_agents, auto_reset=False)
     return env, jax.jit(env.step), jax.jit(env.scripted_actions)
 
 
-def state_of(world) -> SwarmState:
+def state_of(world, dtype) -> SwarmState:
     """mpe2's world as our state."""
     return SwarmState(
-        agent_pos=jnp.asarray(np.stack([a.state.p_pos for a in world.agents]), jnp.float32),
-        agent_vel=jnp.asarray(np.stack([a.state.p_vel for a in world.agents]), jnp.float32),
-        landmark_pos=jnp.asarray(np.stack([lm.state.p_pos for lm in world.landmarks]), jnp.float32),
+        agent_pos=jnp.asarray(np.stack([a.state.p_pos for a in world.agents]), dtype),
+        agent_vel=jnp.asarray(np.stack([a.state.p_vel for a in world.agents]), dtype),
+        landmark_pos=jnp.asarray(np.stack([lm.state.p_pos for lm in world.landmarks]), dtype),
         time=jnp.zeros((), jnp.int32),
     )
 
 
-def run_parity(name: str, n_agents: int, seed: int, scripted: bool) -> int:
+def run_parity(name: str, n_agents: int, seed: int, scripted: bool, x64: bool = False) -> int:
     """One whole episode of ours and mpe2's from mpe2's reset, the same discrete actions
     (random, or our scripted policy's): positions, velocities, observations, rewards,
-    termination and truncation agree at every step. Returns the episode length."""
+    termination and truncation agree at every step, within 1e-9 in float64 and 1e-5 in
+    float32. Returns the episode length."""
     reference = REFERENCES[name].parallel_env(N=n_agents, max_cycles=50, terminate_on_success=True)
     ref_obs, _ = reference.reset(seed=seed)
     world = reference.unwrapped.world
-    env, step, policy = compiled(name, n_agents)
-    state = state_of(world)
+    env, step, policy = compiled(name, n_agents, x64)
+    state = state_of(world, jnp.float64 if x64 else jnp.float32)
+    tolerance = 1e-9 if x64 else 1e-5
     agents = reference.possible_agents
-    np.testing.assert_allclose(env.observe(state), np.stack([ref_obs[a] for a in agents]), atol=TOLERANCE)
+    np.testing.assert_allclose(env.observe(state), np.stack([ref_obs[a] for a in agents]), atol=tolerance)
     rng = np.random.default_rng(seed)
     for t in range(50):
         actions = np.asarray(policy(state)) if scripted else rng.integers(0, 5, n_agents)
         ref_obs, ref_reward, ref_terminated, ref_truncated, _ = reference.step(dict(zip(agents, actions)))
         obs, state, reward, done, info = step(jax.random.key(t), state, jnp.asarray(actions, jnp.int32))
-        np.testing.assert_allclose(state.agent_pos, np.stack([a.state.p_pos for a in world.agents]), atol=TOLERANCE)
-        np.testing.assert_allclose(state.agent_vel, np.stack([a.state.p_vel for a in world.agents]), atol=TOLERANCE)
-        np.testing.assert_allclose(obs, np.stack([ref_obs[a] for a in agents]), atol=TOLERANCE)
-        np.testing.assert_allclose(reward, np.array([ref_reward[a] for a in agents]), atol=TOLERANCE)
+        np.testing.assert_allclose(state.agent_pos, np.stack([a.state.p_pos for a in world.agents]), atol=tolerance)
+        np.testing.assert_allclose(state.agent_vel, np.stack([a.state.p_vel for a in world.agents]), atol=tolerance)
+        np.testing.assert_allclose(obs, np.stack([ref_obs[a] for a in agents]), atol=tolerance)
+        np.testing.assert_allclose(reward, np.array([ref_reward[a] for a in agents]), atol=tolerance)
         assert bool(info["terminated"]) == all(ref_terminated.values()), t
         assert bool(info["truncated"]) == all(ref_truncated.values()), t
         if bool(done):
@@ -71,9 +73,16 @@ def run_parity(name: str, n_agents: int, seed: int, scripted: bool) -> int:
 @pytest.mark.parametrize("name", ["formation_control", "line_control"])
 def test_whole_episodes_match_mpe2(name, n_agents):
     """Random actions run to the time limit; our scripted policy's actions (fed to both)
-    solve the task, so success termination is compared too."""
-    assert run_parity(name, n_agents, seed=n_agents, scripted=False) == 50
-    assert run_parity(name, n_agents, seed=100 + n_agents, scripted=True) < 50
+    solve the task, so success termination is compared too. In float64 (mpe2's precision)
+    the model is checked exactly, for any seed; in float32, rounding amplified by contacts
+    (the stiff softplus force) reaches 1e-5 in some episodes (11 of 180 episodes tried, at
+    most 2.1e-5), so the float32 check runs at N = 4 on fixed seeds."""
+    with jax.enable_x64(True):
+        assert run_parity(name, n_agents, seed=n_agents, scripted=False, x64=True) == 50
+        assert run_parity(name, n_agents, seed=100 + n_agents, scripted=True, x64=True) < 50
+    if n_agents == 4:
+        assert run_parity(name, n_agents, seed=n_agents, scripted=False) == 50
+        assert run_parity(name, n_agents, seed=100 + n_agents, scripted=True) < 50
 
 
 class ScriptedRandom:
