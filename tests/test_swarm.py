@@ -76,13 +76,13 @@ def test_whole_episodes_match_mpe2(name, n_agents):
     solve the task, so success termination is compared too. In float64 (mpe2's precision)
     the model is checked exactly, for any seed; in float32, rounding amplified by contacts
     (the stiff softplus force) reaches 1e-5 in some episodes (11 of 180 episodes tried, at
-    most 2.1e-5), so the float32 check runs at N = 4 on fixed seeds."""
-    with jax.enable_x64(True):
-        assert run_parity(name, n_agents, seed=n_agents, scripted=False, x64=True) == 50
-        assert run_parity(name, n_agents, seed=100 + n_agents, scripted=True, x64=True) < 50
-    if n_agents == 4:
-        assert run_parity(name, n_agents, seed=n_agents, scripted=False) == 50
-        assert run_parity(name, n_agents, seed=100 + n_agents, scripted=True) < 50
+    most 2.1e-5), so the float32 check runs on fixed seeds (its scripted episodes
+    at N = 4 only, to save compiling the policy twice more)."""
+    for x64 in (True, False):
+        with jax.enable_x64(x64):
+            assert run_parity(name, n_agents, seed=n_agents, scripted=False, x64=x64) == 50
+            if x64 or n_agents == 4:
+                assert run_parity(name, n_agents, seed=100 + n_agents, scripted=True, x64=x64) < 50
 
 
 class ScriptedRandom:
