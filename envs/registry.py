@@ -9,12 +9,16 @@ from envs.core.environment import Environment
 from envs.core.wrappers import AutoReset
 from envs.navigation import CooperativeNavigation, PartiallyObservableCN, SequentialCN, SwappingCN, SyncCN
 from envs.navigation.navigation_control import NavigationControl
+from envs.swarm import FormationControl, LineControl, PackControl
 from envs.waterworld import Waterworld
 
 _REGISTRY: dict[str, type[Environment]] = {
-    cls.name: cls for cls in (CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN, Waterworld)
+    cls.name: cls
+    for cls in (
+        *(CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN, Waterworld),
+        *(NavigationControl, FormationControl, LineControl, PackControl),  # chapter 4
+    )
 }
-_REGISTRY[NavigationControl.name] = NavigationControl  # chapter 4
 
 
 def names() -> tuple[str, ...]:

@@ -168,13 +168,7 @@ class CooperativeNavigation(Environment):
             f"{name}: unseen_value ({p.unseen_value}) must lie outside the visible range (-vision_radius, vision_radius)"
             f" = ({-p.vision_radius}, {p.vision_radius}), or it could be mistaken for a seen position",
         )
-        physics = p.physics
-        check(physics.dt > 0, f"{name}: dt must be > 0, got {physics.dt}")
-        check(0 <= physics.damping < 1, f"{name}: damping must be in [0, 1), got {physics.damping}")
-        check(physics.contact_force >= 0, f"{name}: contact_force must be >= 0, got {physics.contact_force}")
-        check(physics.contact_margin > 0, f"{name}: contact_margin must be > 0, got {physics.contact_margin}")
-        check(physics.accel > 0, f"{name}: accel must be > 0, got {physics.accel}")
-        check(physics.mass > 0, f"{name}: mass must be > 0, got {physics.mass}")
+        particles.check_physics(name, p.physics)
 
     # --- dynamics -----------------------------------------------------------------------
     def reset_env(self, key: jax.Array, params: NavigationParams, batch_shape: tuple[int, ...]) -> tuple:
