@@ -175,6 +175,7 @@ def test_a_held_run_folder_is_refused(tiny, tmp_path):
 
 
 # --- 8. Ctrl-C ------------------------------------------------------------------------------
+@pytest.mark.slow  # a training subprocess, then a resume
 def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
     """SIGINT once a period is logged: a second run into the folder is refused meanwhile; the
     first exits 130 saying where it stopped, log and checkpoint agree, and it resumes."""
@@ -209,13 +210,14 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
 
 
 def test_ctrl_c_while_a_checkpoint_starts_waits_for_it():
+    before = signal.getsignal(signal.SIGINT)
     finished = []
     with pytest.raises(KeyboardInterrupt):
         with run_module._deferred_interrupt():
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.1)  # the signal is handled here, by the deferring handler
+            signal.raise_signal(signal.SIGINT)  # to this, the main, thread; os.kill may reach another thread
+            time.sleep(0.01)  # the signal is handled here, by the deferring handler
             finished.append(True)
-    assert finished == [True] and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert finished == [True] and signal.getsignal(signal.SIGINT) is before
 
 
 # --- 9. the environment API's argument types ------------------------------------------------

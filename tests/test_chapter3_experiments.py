@@ -17,6 +17,7 @@ def results(tmp_path_factory):
     return root / "smoke"
 
 
+@pytest.mark.slow  # trains every chapter 3 cell at the smoke budget
 def test_the_tables_and_figures_are_written(results):
     names = {p.name for p in results.iterdir()}
     expected = {"table_3_1.md", "table_3_5.md", "figures.md", "seeds.md", "memory.md", "figure_3_7.png"}
@@ -38,6 +39,7 @@ def test_the_last_phase_of_each_figure_environment():
     assert [communication.last_phase(env) for env in made] == [2, 2, 2, None]  # Sequential, Swapping, Sync CN, Waterworld
 
 
+@pytest.mark.slow  # trains every chapter 3 cell at the smoke budget
 def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("trained again")
@@ -55,6 +57,7 @@ def test_unknown_choices_are_refused(tmp_path):
         budgets.get("huge")
 
 
+@pytest.mark.slow  # trains every chapter 3 cell at the smoke budget
 def test_the_scaling_table_has_a_row_and_a_reference_per_agent_count(tmp_path):
     chapter3.main("table-3-2", "smoke", algos=("maddpg",), agents=(3,), results_dir=tmp_path)
     table = (tmp_path / "smoke" / "table_3_2.md").read_text()

@@ -110,6 +110,7 @@ def test_finite_gradients_reach_every_parameter_group(name):
         assert _every_leaf_moves(grads) == [], model.name
 
 
+@pytest.mark.slow  # compiles a trainer per toy
 def test_the_toys_train_with_masks_and_sequences():
     for name in toys.TOYS:
         config = TINY.replace(algo=name, env="fading_cn")
@@ -117,7 +118,11 @@ def test_the_toys_train_with_masks_and_sequences():
         assert np.all(metrics["finite"]), name
 
 
-COUNT_FREE = [("commnet", {"agent_ids": False}), ("toy_delayed", {}), ("toy_recurrent", {})]
+COUNT_FREE = [
+    ("commnet", {"agent_ids": False}),
+    pytest.param("toy_delayed", {}, marks=pytest.mark.slow),  # a trainer compiled per toy: make test-slow
+    pytest.param("toy_recurrent", {}, marks=pytest.mark.slow),
+]
 
 
 @pytest.mark.parametrize(("name", "changes"), COUNT_FREE)

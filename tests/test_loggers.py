@@ -67,6 +67,7 @@ def offline(monkeypatch):
     monkeypatch.setenv("WANDB_BASE_URL", "http://127.0.0.1:9")  # a closed port, were anything to try
 
 
+@pytest.mark.slow  # a training subprocess killed, then resumed
 def test_a_run_logs_every_period_once_after_a_kill(tiny, tmp_path, offline):
     """Killed after period 2 was logged, before its checkpoint: the run restarts after period 1."""
     config = dataclasses.replace(tiny, seeds=2)

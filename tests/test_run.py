@@ -48,6 +48,7 @@ def test_a_run_writes_its_folder(finished):
     assert (result.run_dir / "curves.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # trains past the stop and compares two whole runs
 def test_a_stopped_run_resumes_to_the_same_end(finished, tmp_path):
     config, whole = finished
     part = run(config, tmp_path / "part", stop_after=1)

@@ -65,6 +65,7 @@ def test_chunked_run_ends_with_the_state_of_one_scan(trainer, train):
     assert leaves_equal(state, whole)
 
 
+@pytest.mark.slow  # compiles one trainer per chunking
 def test_updates_per_round_chunks_the_schedule(tiny):
     """A period is collections of K x update_every transitions, each followed by K update
     rounds, composed by hand; with K = 1 the thesis's loop (one round per update_every
