@@ -37,17 +37,21 @@ train: $(VENV)/.installed
 demo: $(VENV)/.installed
 	$(VENV)/bin/python -m marljax.demo
 
+# Two workers (pytest-xdist), a test file each at a time: compilation, which dominates the
+# tests, runs on one core per process. TEST_WORKERS=0 runs in this process alone.
+TEST_WORKERS ?= 2
 test: $(VENV)/.installed
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # The minutes-long tests that `make test` leaves out (pytest -m slow); CI runs both.
 test-slow: $(VENV)/.installed
-	$(VENV)/bin/python -m pytest -m slow
+	$(VENV)/bin/python -m pytest -m slow -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python benchmarks/env_throughput.py
 	$(BENCH_VENV)/bin/python benchmarks/train_throughput.py
 	$(BENCH_VENV)/bin/python benchmarks/memory_cost.py
+	$(BENCH_VENV)/bin/python benchmarks/swarm_throughput.py
 
 # Re-resolve both locks to the newest releases that pyproject.toml's ranges allow, for
 # CPython 3.11 on Linux x86_64 (the project's machines). Deliberate: review the diff, run

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
-SCRIPTS = ("common", "env_throughput", "train_throughput", "memory_cost", "before_after")
+SCRIPTS = ("common", "env_throughput", "train_throughput", "memory_cost", "before_after", "swarm_throughput")
 
 
 @pytest.mark.parametrize("script", SCRIPTS[1:])

@@ -43,14 +43,14 @@ def state_of(world, dtype) -> SwarmState:
 def run_parity(name: str, n_agents: int, seed: int, scripted: bool, x64: bool = False) -> int:
     """One whole episode of ours and mpe2's from mpe2's reset, the same discrete actions
     (random, or our scripted policy's): positions, velocities, observations, rewards,
-    termination and truncation agree at every step, within 1e-9 in float64 and 1e-5 in
+    termination and truncation agree at every step, within 1e-9 in float64 and 1e-4 in
     float32. Returns the episode length."""
     reference = REFERENCES[name].parallel_env(N=n_agents, max_cycles=50, terminate_on_success=True)
     ref_obs, _ = reference.reset(seed=seed)
     world = reference.unwrapped.world
     env, step, policy = compiled(name, n_agents, x64)
     state = state_of(world, jnp.float64 if x64 else jnp.float32)
-    tolerance = 1e-9 if x64 else 1e-5
+    tolerance = 1e-9 if x64 else 1e-4
     agents = reference.possible_agents
     np.testing.assert_allclose(env.observe(state), np.stack([ref_obs[a] for a in agents]), atol=tolerance)
     rng = np.random.default_rng(seed)
@@ -74,10 +74,11 @@ def run_parity(name: str, n_agents: int, seed: int, scripted: bool, x64: bool = 
 def test_whole_episodes_match_mpe2(name, n_agents):
     """Random actions run to the time limit; our scripted policy's actions (fed to both)
     solve the task, so success termination is compared too. In float64 (mpe2's precision)
-    the model is checked exactly, for any seed; in float32, rounding amplified by contacts
-    (the stiff softplus force) reaches 1e-5 in some episodes (11 of 180 episodes tried, at
-    most 2.1e-5), so the float32 check runs on fixed seeds (its scripted episodes
-    at N = 4 only, to save compiling the policy twice more)."""
+    the model is checked exactly (1e-9), for any seed. In float32, rounding amplified by
+    contacts (the stiff softplus force) exceeded 1e-5 in 11 of 180 episodes tried (at most
+    2.1e-5), and its size depends on how XLA compiles (LLVM's fused multiply-adds: the tests
+    compile without them, conftest.py), so the float32 episodes, on fixed seeds, allow 1e-4
+    (scripted episodes at N = 4 only, to save compiling the policy twice more)."""
     for x64 in (True, False):
         with jax.enable_x64(x64):
             assert run_parity(name, n_agents, seed=n_agents, scripted=False, x64=x64) == 50

@@ -142,6 +142,7 @@ class CooperativeNavigation(Environment):
     #: mpe2's communication channels of the other agents (2 (N - 1) columns, always zero:
     #: the agents are silent), kept so that observations equal mpe2's.
     comm_channels: ClassVar[bool] = True
+    landmark_color: ClassVar[tuple[int, int, int]] = LANDMARK_COLOR  # a free landmark; green when occupied
     spread_landmarks: ClassVar[bool] = False  # mpe2's spawn: landmarks may fall on top of each other
 
     # --- configuration ----------------------------------------------------------------
@@ -278,7 +279,7 @@ class CooperativeNavigation(Environment):
         if np.isfinite(params.vision_radius):
             circles += [Circle(*agent, float(params.vision_radius), color, dashed=True) for agent, color in zip(agents, colors)]
         marks = [
-            Circle(*landmark, float(params.landmark_size), OCCUPIED_COLOR if held else LANDMARK_COLOR)
+            Circle(*landmark, float(params.landmark_size), OCCUPIED_COLOR if held else self.landmark_color)
             for landmark, held in zip(landmarks, occupied)
         ]
         # The smaller kind is drawn on top, so that an agent on its landmark hides neither

@@ -89,6 +89,7 @@ class NavigationControl(CooperativeNavigation):
     table_metrics: ClassVar[tuple[str, ...]] = ("collisions", "distance")  # table 4.1
     param_defaults: ClassVar[dict] = {"max_steps": 25, "agent_size": 0.05}
     comm_channels: ClassVar[bool] = False
+    landmark_color: ClassVar[tuple[int, int, int]] = (0, 0, 0)  # black, as in figure 4.6
 
     def reset_task(self, state: NavigationState) -> jax.Array:
         """Whether the episode has been solved so far, `[*B]`."""
