@@ -124,7 +124,9 @@ def main() -> None:
         "## The Hungarian matching's cost",
         "",
         "`envs.core.geometry.hungarian_assignment` alone on random `[N, N, B]` costs (jitted), against one"
-        " `formation_control` step of B environments (from the rollouts above; the step includes one matching).",
+        " `formation_control` step of B environments (from the rollouts above; the step includes one matching)."
+        " The matching alone is timed as one jitted call, whose dispatch (tens of microseconds) the steps inside a"
+        " rollout's `lax.scan` do not pay: at B = 1 that overhead is most of it, and the share overstates the cost.",
         "",
         "| N | B | matching (ms) | Formation step (ms) | share of the step |",
         "|---:|---:|---:|---:|---:|",
