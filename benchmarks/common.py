@@ -9,7 +9,7 @@ import jax
 
 from marljax.report import machine
 
-__all__ = ["best_time", "machine", "quote_in_readme", "versions", "write_results"]
+__all__ = ["best_time", "machine", "parallel_env_runner", "quote_in_readme", "versions", "write_results"]
 
 README = Path(__file__).parent.parent / "README.md"
 
@@ -35,6 +35,24 @@ def best_time(fn, *args, repeats: int = 50) -> float:
         jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - start)
     return min(times)
+
+
+def parallel_env_runner(env, n_steps: int):
+    """`run(i)`: `n_steps` random discrete steps of a PettingZoo parallel environment (mpe2's),
+    reset where its episode ends; the actions are drawn before, so the loop holds the
+    environment alone."""
+    import numpy as np
+
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, 5, (n_steps, len(env.possible_agents)))
+
+    def run(_):
+        for t in range(n_steps):
+            _, _, terminations, truncations, _ = env.step(dict(zip(env.possible_agents, map(int, actions[t]))))
+            if any(truncations.values()) or any(terminations.values()):
+                env.reset()
+
+    return run
 
 
 def write_results(path: Path, lines: list[str]) -> None:

@@ -34,13 +34,12 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import envs
 from envs.throughput import best_times, jax_runner, make_rollout, rollout_inputs
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import machine, quote_in_readme, versions, write_results  # noqa: E402
+from common import machine, parallel_env_runner, quote_in_readme, versions, write_results  # noqa: E402
 
 N_AGENTS, EPISODE = 3, 25
 DEFAULT_OUT = Path(__file__).parent / "results" / "env_throughput.md"
@@ -107,17 +106,7 @@ def vmas_runner(batch: int, n_steps: int) -> Callable[[int], object]:
 def mpe2_runner(n_steps: int) -> Callable[[int], object]:
     from mpe2 import simple_spread_v4
 
-    env = simple_spread_v4.parallel_env(N=N_AGENTS, max_cycles=EPISODE, continuous_actions=False)
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).integers(0, 5, (n_steps, N_AGENTS))
-
-    def run(_):
-        for t in range(n_steps):
-            _, _, terminations, truncations, _ = env.step(dict(zip(env.possible_agents, map(int, actions[t]))))
-            if any(truncations.values()) or any(terminations.values()):
-                env.reset()
-
-    return run
+    return parallel_env_runner(simple_spread_v4.parallel_env(N=N_AGENTS, max_cycles=EPISODE, continuous_actions=False), n_steps)
 
 
 PEER_RUNNERS = {"VMAS": vmas_runner, "mpe2": lambda batch, n_steps: mpe2_runner(n_steps)}

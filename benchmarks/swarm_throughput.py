@@ -26,19 +26,19 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import importlib
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import jax
-import numpy as np
 
 import envs
 from envs.core.geometry import hungarian_assignment
 from envs.throughput import best_times, jax_runner, make_rollout, rollout_inputs
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import machine, versions, write_results  # noqa: E402
+from common import machine, parallel_env_runner, versions, write_results  # noqa: E402
 
 TASKS = ("navigation_control", "formation_control", "line_control", "pack_control")
 MPE2_PEERS = {"formation_control": "simple_formation_v2", "line_control": "simple_line_v2"}
@@ -47,20 +47,9 @@ DEFAULT_OUT = Path(__file__).parent / "results" / "swarm_throughput.md"
 
 def mpe2_runner(task: str, n_agents: int, n_steps: int) -> Callable[[int], object]:
     """mpe2's version of `task`: its parallel API, one environment, reset when the episode ends."""
-    import importlib
-
     module = importlib.import_module(f"mpe2.{MPE2_PEERS[task]}")
     env = module.parallel_env(N=n_agents, max_cycles=50, terminate_on_success=True, continuous_actions=False)
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).integers(0, 5, (n_steps, n_agents))
-
-    def run(_):
-        for t in range(n_steps):
-            _, _, terminations, truncations, _ = env.step(dict(zip(env.possible_agents, map(int, actions[t]))))
-            if any(truncations.values()) or any(terminations.values()):
-                env.reset()
-
-    return run
+    return parallel_env_runner(env, n_steps)
 
 
 def matching_runner(n_agents: int, batch: int, repeats: int) -> Callable[[int], object]:
