@@ -9,7 +9,7 @@ chapter 3 networks: MADDPG actors of two hidden layers (512, 256), critics of th
 (1024, 512, 256), and MD-MADDPG's encoder of one layer (512), action selector of one
 (256) and M = H = E = 200. The thesis schedule is 60,000 episodes of 100 steps.
 Each algorithm's own settings are a nested dataclass named after it (`config.md_maddpg`,
-`config.commnet`, `config.maac`), checked by the algorithm and only when it runs; on the
+`config.commnet`, `config.maac`, `config.cdc`), checked by the algorithm and only when it runs; on the
 command line they keep their plain names (`--memory-size 32`), shown in a group per
 algorithm. `config.replace(memory_size=32)` routes a setting to its group, and
 `TrainConfig.from_dict` reads config.json records of either layout (the flat one of runs
@@ -32,6 +32,7 @@ import numpy as np
 
 import envs
 from envs.core.environment import is_integer
+from marljax.algorithms.cdc import CDCSettings
 from marljax.algorithms.commnet import CommNetSettings
 from marljax.algorithms.common import NoSettings
 from marljax.algorithms.maac import MAACSettings
@@ -103,6 +104,8 @@ class TrainConfig:
     """CommNet's own settings."""
     maac: MAACSettings = MAACSettings()
     """MAAC's own settings."""
+    cdc: CDCSettings = CDCSettings()
+    """CDC's own settings (its networks' sizes among them: section 4.3.2's 64 units)."""
 
     gumbel_temperature: float = 1.0
     """Temperature of the Gumbel-Softmax relaxation (discrete actions)."""

@@ -79,7 +79,7 @@ class Objective:
 def critic_loss(networks: Any, replay: Replay, critic: Any, target: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Eq. 3.10 for every critic at the stored joint action: (per agent `[N]`, the Q values)."""
     batch = replay.batch
-    q = networks.q(critic, batch.obs, losses.same_joint_action(batch.action), replay.masks)
+    q = networks.q_same(critic, batch.obs, batch.action, replay.masks)
     return losses.critic_loss(q, target, replay.active), q
 
 
@@ -88,7 +88,7 @@ def deterministic_target(networks, head, replay, target_actor, target_critic, ke
     left (MD-MADDPG: the memory after every agent's write)."""
     batch = replay.batch
     next_actions = head.relaxed(key, replay.next_outputs(target_actor))
-    next_q = networks.q(target_critic, batch.next_obs, losses.same_joint_action(next_actions), replay.next_masks)
+    next_q = networks.q_same(target_critic, batch.next_obs, next_actions, replay.next_masks)
     return losses.td_target(batch.reward, batch.terminated, next_q, hparams.gamma, replay.next_active)
 
 
@@ -106,7 +106,7 @@ def soft_target(networks, head, replay, target_actor, target_critic, key, hparam
     batch = replay.batch
     logits = replay.next_outputs(target_actor)
     next_actions = losses.sample_one_hot(key, logits)
-    next_q = networks.q(target_critic, batch.next_obs, losses.same_joint_action(next_actions), replay.next_masks)
+    next_q = networks.q_same(target_critic, batch.next_obs, next_actions, replay.next_masks)
     soft_q = next_q - hparams.entropy_coef * losses.log_prob(logits, next_actions)
     return losses.td_target(batch.reward, batch.terminated, soft_q, hparams.gamma, replay.next_active)
 

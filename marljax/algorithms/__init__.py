@@ -13,16 +13,17 @@ objective (`marljax.objectives`): the DDPG family's deterministic policy gradien
 | `md_maddpg` | own observation and the shared memory | all observations and actions | deterministic | `md_maddpg` |
 | `commnet` | own observation, hidden states averaged over agents | all observations and actions | deterministic | `commnet` |
 | `maac` | own observation | attention over the others | soft | `maac` |
+| `cdc` | pair messages weighted by a learned graph's heat kernel | LSTM over the agents | deterministic | `cdc` |
 
 Every one of them replays single transitions (MD-MADDPG with the memory each agent read).
-Only CommNet without agent ids (`--agent-ids False`) has actor parameters independent of
-the number of agents among these.
+CDC's actor parameters are independent of the number of agents, and so are CommNet's
+without agent ids (`--agent-ids False`).
 """
 
 from __future__ import annotations
 
 from marljax import objectives
-from marljax.algorithms import commnet, maac, maddpg, memory
+from marljax.algorithms import cdc, commnet, maac, maddpg, memory
 from marljax.algorithms.common import ActorCritic, Algorithm, NoSettings, everyone, with_agent_id
 
 ALGORITHMS: dict[str, Algorithm] = {
@@ -66,6 +67,14 @@ ALGORITHMS: dict[str, Algorithm] = {
             objectives.SOFT,
             settings=maac.MAACSettings,
             action_kinds=("discrete",),
+        ),
+        Algorithm(
+            "cdc",
+            "CDC: messages weighted by the heat kernel of a learned graph, LSTM critic (chapter 4)",
+            cdc.build,
+            objectives.DETERMINISTIC,
+            settings=cdc.CDCSettings,
+            agent_count_free=cdc.agent_count_free,
         ),
     )
 }

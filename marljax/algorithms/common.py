@@ -45,6 +45,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from marljax.losses import same_joint_action
 from marljax.networks import AgentMLP
 
 Masks = dict  # name -> array; {} where the environment reports none
@@ -77,6 +78,17 @@ class ActorCritic:
     auxiliary: tuple = ()
     """Models trained beside the actors and critics on losses of their own
     (`marljax.objectives.Auxiliary`)."""
+    q_shared: Callable[[Any, jax.Array, jax.Array, Masks], jax.Array] | None = None
+    """`(critic_params, obs, actions [..., N, A], masks) -> [..., N]`: every agent's value of one
+    joint action, where that is cheaper than `q` of it repeated per agent (one critic shared by
+    all, as CDC's); None computes it through `q`."""
+
+    def q_same(self, params: Any, obs: jax.Array, actions: jax.Array, masks: Masks) -> jax.Array:
+        """Every agent's critic at the same joint action `[B, N, A]` (the TD target, the critic
+        loss): `[B, N]`."""
+        if self.q_shared is not None:
+            return self.q_shared(params, obs, actions, masks)
+        return self.q(params, obs, same_joint_action(actions), masks)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,176 @@
+"""CDC's heat kernel (eq. 4.3-4.5, 4.9) pinned to scipy.linalg.expm and to a plain loop."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg
+
+from marljax.algorithms import heat_kernel as hk
+
+METHODS = hk.METHODS
+
+
+def random_weights(rng: np.random.Generator, n: int, symmetric: bool = True) -> np.ndarray:
+    """Sigmoid edge weights, as eq. 4.2 makes them."""
+    logits = rng.uniform(-4, 4, (n, n))
+    if symmetric:
+        logits = (logits + logits.T) / 2
+    return 1 / (1 + np.exp(-logits))
+
+
+def reference_laplacian(weights: np.ndarray) -> np.ndarray:
+    degree = weights.sum(-1)
+    scale = np.diag(degree**-0.5)
+    return scale @ (np.diag(degree) - weights) @ scale
+
+
+def reference_stable(weights, grid_step, grid_points, threshold):
+    """Eq. 4.5 as a plain loop over scipy's expm at every grid point: (H*, k^)."""
+    laplacian = reference_laplacian(weights)
+    grid = [scipy.linalg.expm(-grid_step * k * laplacian) for k in range(1, grid_points + 1)]
+    n = len(weights)
+    value, index = np.zeros((n, n)), np.zeros((n, n), int)
+    for u in range(n):
+        for v in range(n):
+            for k in range(grid_points - 1):
+                h, h_next = grid[k][u, v], grid[k + 1][u, v]
+                if abs(h) > 0 and abs(h_next - h) / abs(h) < threshold:
+                    value[u, v], index[u, v] = h, k + 1
+                    break
+    return value, index
+
+
+def test_laplacian_and_the_grid_against_scipy_expm():
+    rng = np.random.default_rng(0)
+    with jax.enable_x64(True):
+        for n in (2, 4, 7):
+            weights = random_weights(rng, n)
+            laplacian = np.asarray(hk.normalised_laplacian(jnp.asarray(weights)))
+            np.testing.assert_allclose(laplacian, reference_laplacian(weights), atol=1e-14)
+            grid = np.asarray(hk.heat_kernel_grid(jnp.asarray(laplacian), 0.05, 40))
+            for k in (1, 7, 40):
+                np.testing.assert_allclose(grid[k - 1], scipy.linalg.expm(-0.05 * k * laplacian), atol=1e-12)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("grid_step", [0.05, 1.0])
+def test_stable_kernel_matches_a_plain_loop_over_scipy(method, grid_step):
+    rng = np.random.default_rng(1)
+    with jax.enable_x64(True):
+        for n in (3, 4, 6, 10):
+            weights = random_weights(rng, n)
+            expected, expected_index = reference_stable(weights, grid_step, 300, 0.05)
+            laplacian = hk.normalised_laplacian(jnp.asarray(weights))
+            index, stable = hk.critical_index(laplacian, grid_step, 300, 0.05, method)
+            np.testing.assert_array_equal(np.asarray(index), expected_index)
+            assert bool(jnp.all(stable))  # dense sigmoid graphs always settle (comm-methods.md 1.3)
+            value = hk.stable_heat_kernel(jnp.asarray(weights), grid_step, 300, 0.05, method)
+            np.testing.assert_allclose(np.asarray(value), expected, atol=1e-12)
+
+
+def test_directed_graphs_through_expm():
+    rng = np.random.default_rng(2)
+    with jax.enable_x64(True):
+        weights = random_weights(rng, 5, symmetric=False)
+        expected, _ = reference_stable(weights, 0.05, 300, 0.05)
+        value = hk.stable_heat_kernel(jnp.asarray(weights), 0.05, 300, 0.05, "expm")
+        np.testing.assert_allclose(np.asarray(value), expected, atol=1e-12)
+
+
+def test_eigen_form_of_eq_4_4_and_binary_powers_equal_expm():
+    rng = np.random.default_rng(3)
+    with jax.enable_x64(True):
+        weights = random_weights(rng, 6)
+        laplacian = jnp.asarray(reference_laplacian(weights))
+        index = jnp.asarray(rng.integers(0, 300, (6, 6)))
+        eigenvalues, vectors = np.linalg.eigh(np.asarray(laplacian))
+        for k in (1, 13, 299):
+            eq_4_4 = (vectors * np.exp(-eigenvalues * 0.05 * k)) @ vectors.T
+            np.testing.assert_allclose(eq_4_4, scipy.linalg.expm(-0.05 * k * np.asarray(laplacian)), atol=1e-12)
+        powers = np.asarray(hk.kernel_at(laplacian, index, 0.05, 300))
+        for u, v in [(0, 0), (1, 4), (5, 2)]:
+            k = int(index[u, v])
+            assert powers[u, v] == pytest.approx(scipy.linalg.expm(-0.05 * k * np.asarray(laplacian))[u, v], abs=1e-12)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_no_stable_value_gives_zero(method):
+    with jax.enable_x64(True):
+        # A grid too short for the off-diagonal entries to settle: they rise by over 5% a step.
+        weights = jnp.asarray(random_weights(np.random.default_rng(4), 4))
+        index, stable = hk.critical_index(hk.normalised_laplacian(weights), 0.05, 5, 0.05, method)
+        value = hk.stable_heat_kernel(weights, 0.05, 5, 0.05, method)
+        assert bool(jnp.all(jnp.diagonal(stable))) and not bool(jnp.any(stable & ~jnp.eye(4, dtype=bool)))
+        np.testing.assert_array_equal(np.asarray(value)[~np.eye(4, dtype=bool)], 0.0)
+        # An isolated node (an inactive agent: all of its weights zero) exchanges nothing.
+        isolated = weights.at[2, :].set(0.0).at[:, 2].set(0.0)
+        value = np.asarray(hk.stable_heat_kernel(isolated, 0.05, 300, 0.05, method))
+        assert np.all(value[2, [0, 1, 3]] == 0) and np.all(value[[0, 1, 3], 2] == 0)
+        assert np.all(np.isfinite(value))
+
+
+def loss_of(weights, method):
+    return jnp.sum(jnp.sin(3.0 * hk.stable_heat_kernel(weights, 0.05, 300, 0.05, method)))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_gradients_equal_finite_differences(method):
+    rng = np.random.default_rng(5)
+    with jax.enable_x64(True):
+        graphs = [random_weights(rng, 4), random_weights(rng, 7), np.full((4, 4), 0.5)]  # the last one degenerate
+        for weights in graphs:
+            weights = jnp.asarray(weights)
+            grad = jax.grad(loss_of)(weights, method)
+            assert bool(jnp.all(jnp.isfinite(grad)))
+            for _ in range(3):
+                direction = rng.normal(size=weights.shape)
+                direction = jnp.asarray((direction + direction.T) / 2)
+                eps = 1e-6
+                numeric = (loss_of(weights + eps * direction, method) - loss_of(weights - eps * direction, method)) / (2 * eps)
+                assert float(jnp.sum(grad * direction)) == pytest.approx(float(numeric), rel=1e-5, abs=1e-8)
+
+
+def test_both_methods_agree_in_float32_and_under_vmap():
+    weights = jnp.asarray(np.stack([random_weights(np.random.default_rng(6 + i), 5) for i in range(8)]), jnp.float32)
+    values = [jax.jit(jax.vmap(lambda w, m=m: hk.stable_heat_kernel(w, 0.05, 300, 0.05, m)))(weights) for m in METHODS]
+    np.testing.assert_allclose(values[0], values[1], atol=2e-5)
+    grads = [
+        jax.grad(lambda w, m=m: jnp.sum(jnp.sin(3.0 * hk.stable_heat_kernel(w, 0.05, 300, 0.05, m))))(weights) for m in METHODS
+    ]
+    np.testing.assert_allclose(grads[0], grads[1], rtol=1e-3, atol=1e-4)
+
+
+def two_communities() -> np.ndarray:
+    """Figure 4.2's kind of graph: two communities of four (weights 0.4 to 0.9), each with a
+    node (0, 5) tied to it by one edge of 0.35, and the weak bridge 0-5 of weight 0.3."""
+    weights = np.zeros((10, 10))
+    for group in ([1, 2, 3, 4], [6, 7, 8, 9]):
+        pairs = [(i, j) for i in group for j in group if i < j]
+        for (i, j), w in zip(pairs, [0.9, 0.8, 0.7, 0.6, 0.5, 0.4]):
+            weights[i, j] = weights[j, i] = w
+    for i, j, w in [(0, 1, 0.35), (5, 6, 0.35), (0, 5, 0.3)]:
+        weights[i, j] = weights[j, i] = w
+    return weights
+
+
+def test_figure_4_2_the_heat_kernel_keeps_the_bridge_that_thresholding_loses():
+    """Keeping the edges above the 40th weight percentile loses the bridge; keeping as many
+    edges, those of the largest H*, keeps it. It holds on the fine grid (dp = 0.05) and only
+    where the bridge's ends are weakly tied to their communities: H* scales roughly as
+    s_uv / sqrt(d_u d_v). Measured on random graphs of this family, the fine grid keeps the
+    bridge in 68% of them and the integer grid (dp = 1) in none; a bridge between two
+    members of dense cliques is ranked last by H* on either grid (see the CDC README)."""
+    weights = two_communities()
+    edges = [(i, j) for i in range(10) for j in range(i + 1, 10) if weights[i, j] > 0]
+    w = np.array([weights[e] for e in edges])
+    above_percentile = w > np.percentile(w, 40)
+    bridge = edges.index((0, 5))
+    assert not above_percentile[bridge]
+    kept = int(above_percentile.sum())
+    for grid_step, keeps_bridge in ((0.05, True), (1.0, False)):
+        heat = np.asarray(hk.stable_heat_kernel(jnp.asarray(weights, jnp.float32), grid_step, 300, 0.05))
+        by_heat = np.argsort(-np.array([heat[e] for e in edges]))[:kept]
+        assert (bridge in by_heat) == keeps_bridge, grid_step
