@@ -26,7 +26,7 @@ from marljax import algorithms, report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
 from marljax.run import RunInterrupted, TrainingDiverged, check_name, load_config, run
-from marljax.sweep import evaluate_seeds, seed_keys
+from marljax.sweep import config_keys, config_seeds, evaluate_seeds
 from marljax.train import make_trainer
 
 console = Console()
@@ -104,7 +104,7 @@ class Eval:
         trainer = make_trainer(config)
         env = None if self.n_agents is None else config.replace(n_agents=self.n_agents).make_env()
         trainer.greedy_policy(None, self.message_noise, env)  # refuses what cannot run, before reading anything
-        like = jax.eval_shape(jax.vmap(trainer.init_actor), seed_keys(config.seed, config.seeds))
+        like = jax.eval_shape(jax.vmap(trainer.init_actor), config_keys(config))
         checkpointer = Checkpointer(self.run_dir / "checkpoints")
         try:
             actors, step = checkpointer.restore_actors(like)
@@ -113,7 +113,7 @@ class Eval:
         per_episode = evaluate_seeds(trainer, actors, message_noise=self.message_noise, env=env)
         env = trainer.env if env is None else env
         summary = report.summarise(env, per_episode)
-        seeds = list(range(config.seed, config.seed + config.seeds))
+        seeds = config_seeds(config)
         name = "eval"
         if self.message_noise:
             name += f"_message_noise_{self.message_noise:g}"

@@ -55,7 +55,10 @@ class TrainConfig:
     environment's default (discrete, except Waterworld: continuous only)."""
 
     seed: int = 0
-    """Seed of the first run; a sweep uses seed, seed + 1, ..."""
+    """Seed of the first run; a sweep uses seed, seed + seed_stride, seed + 2 seed_stride, ..."""
+    seed_stride: int = 1
+    """Step between a sweep's seeds: 1 gives seed, seed + 1, ...; chapter 4's seeds
+    1, 2001, 4001, 6001, 8001 are seed 1, seeds 5, seed_stride 2000."""
     seeds: int = 1
     """Number of seeds, trained together as one vmapped program (no fixed maximum: their replay
     buffers must fit in the memory available, which is checked before compiling)."""
@@ -299,6 +302,10 @@ def derive(config: TrainConfig) -> Derived:
     for name in ("eval_every", "eval_episodes", "final_eval_episodes", "seeds"):
         _integer(name, getattr(config, name), 1)
     _integer("seed", config.seed, 0)
+    _integer("seed_stride", config.seed_stride, 1)
+    last_seed = config.seed + config.seed_stride * (config.seeds - 1)
+    if last_seed > INT32_MAX:
+        raise ValueError(f"the last seed, seed + seed_stride x (seeds - 1) = {last_seed}, must not exceed {INT32_MAX} (int32)")
     _integer("updates_per_round", config.updates_per_round, 1)
     collection = config.updates_per_round * config.update_every
     collection_name = "update_every"

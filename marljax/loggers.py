@@ -40,6 +40,7 @@ from typing import Protocol
 import numpy as np
 
 from marljax.config import TrainConfig
+from marljax.sweep import config_seeds
 
 NOT_METRICS = ("period", "steps", "finite")
 
@@ -92,7 +93,7 @@ class Loggers:
 
 def scalars(record: dict, config: TrainConfig) -> dict[str, float]:
     """One period's scalars: `seed_<s>/<metric>` for every seed, and `mean/<metric>`."""
-    seeds = range(config.seed, config.seed + config.seeds)
+    seeds = config_seeds(config)
     values = {}
     for name, per_seed in record.items():
         if name not in NOT_METRICS:

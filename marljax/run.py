@@ -44,7 +44,7 @@ from marljax import report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
 from marljax.loggers import check_loggers, open_loggers
-from marljax.sweep import evaluate_seeds, seed_keys, seed_sharding
+from marljax.sweep import config_keys, config_seeds, evaluate_seeds, seed_sharding
 from marljax.train import Trainer, make_trainer
 
 
@@ -176,13 +176,13 @@ def run(
     checkpointer, logger, done, total = None, None, 0, trainer.derived.n_periods
     try:
         init, advance = _compiled(trainer, config.seeds)
-        keys = jax.device_put(seed_keys(config.seed, config.seeds), seed_sharding(config.seeds))
+        keys = jax.device_put(config_keys(config), seed_sharding(config.seeds))
         checkpointer = Checkpointer(run_dir / "checkpoints")
         state = init(keys)
         if checkpointer.latest_step() is not None:
             state, done = checkpointer.restore(state)
         history = read_history(run_dir, done)
-        seeds = list(range(config.seed, config.seed + config.seeds))
+        seeds = config_seeds(config)
         logger = open_loggers(loggers, run_dir, config, history)
         while done < total and (stop_after is None or done < stop_after):
             state, metrics = advance(state)

@@ -121,6 +121,8 @@ class TrainState:
     masks: Any = dataclasses.field(default_factory=dict)  # [B, ...]: the masks of obs
     auxiliary: Any = dataclasses.field(default_factory=dict)  # name -> the parameters of an auxiliary model
     auxiliary_opt: Any = dataclasses.field(default_factory=dict)  # name -> its optimiser state
+    best_actor: Any = None  # the actor parameters at the end of the period of the highest train_return
+    best_return: Any = None  # []: that train_return; -inf until a period finishes an exploration episode
 
 
 @dataclasses.dataclass(frozen=True)
@@ -472,16 +474,30 @@ def evaluate(
     return envs.episode_metrics(env, greedy_policy(learner, actor_params, message_noise, env), n_episodes)(key)
 
 
+def keep_best(state: TrainState, train_return: jax.Array, measured: jax.Array) -> TrainState:
+    """The best model by training reward (thesis section 4.4.1: "the best model (chosen according
+    to the best average reward returned during training)"): the actors of a period whose
+    exploration episodes' mean return beats every earlier period's replace the kept ones; a
+    period that finished no episode (`measured` False) has no return to compare. A select, not
+    a branch, so that each seed of a vmapped sweep keeps its own; ties keep the earlier period."""
+    better = measured & (train_return > state.best_return)
+    best_actor = jax.tree.map(lambda new, old: jnp.where(better, new, old), state.actor, state.best_actor)
+    return state.replace(best_actor=best_actor, best_return=jnp.where(better, train_return, state.best_return))
+
+
 def period(learner: Learner, state: TrainState, _) -> tuple[TrainState, dict]:
     config = learner.config
     state, rounds = jax.lax.scan(functools.partial(iteration, learner), state, None, learner.derived.collections_per_period)
     key, key_eval = jax.random.split(state.key)
     evaluation = evaluate(learner, state.actor, key_eval, config.eval_episodes)
     finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves((state.actor, state.critic))]))
+    finished = jnp.sum(rounds["episodes"])
+    train_return = jnp.sum(rounds["return_sum"]) / jnp.maximum(finished, 1)
+    state = keep_best(state, train_return, finished > 0)
     metrics = {
         "steps": state.steps,
         "episodes": state.episodes,  # finished since the start, warm-up included
-        "train_return": jnp.sum(rounds["return_sum"]) / jnp.maximum(jnp.sum(rounds["episodes"]), 1),
+        "train_return": train_return,
         "critic_loss": jnp.mean(rounds["critic_loss"]),
         "actor_loss": jnp.mean(rounds["actor_loss"]),
         "q": jnp.mean(rounds["q"]),
@@ -551,6 +567,8 @@ def init(learner: Learner, key: jax.Array, hparams: HyperParams | None = None) -
         masks=masks,
         auxiliary=auxiliary,
         auxiliary_opt={model.name: _opt_init(config, auxiliary[model.name], model.per_agent) for model in networks.auxiliary},
+        best_actor=actor,
+        best_return=jnp.full((), -jnp.inf),
     )
     state, _ = collect(learner, state, learner.derived.warmup_steps)
     return state

@@ -9,8 +9,8 @@ from scipy import stats
 
 from experiments.chapter3 import analysis
 from experiments.chapter3 import thesis_numbers as tn
+from tests.thesis_text import parse_cell, printed_rows, thesis_lines
 
-ROOT = Path(__file__).resolve().parents[1]
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -81,39 +81,18 @@ def test_label_and_name_maps_cover_every_key():
         assert set(tn.ENV_METRIC_NAMES[env]) == set(metrics)
 
 
-def _thesis_text():
-    for candidate in (ROOT / "shared/reference/thesis.txt", ROOT.parent / "shared/reference/thesis.txt"):
-        if candidate.exists():
-            return candidate.read_text().splitlines()
-    pytest.skip("thesis.txt not found")
-
-
 def _printed_table(lines, caption):
     """The markdown rows just above the line that starts with `caption`, as
     [(first column, metric label, [cells])], the first column carried over blank rows."""
-    end = next(i for i, line in enumerate(lines) if line.startswith(caption))
-    while not lines[end - 1].startswith("|"):
-        end -= 1
-    start = end
-    while lines[start - 1].startswith("|"):
-        start -= 1
     rows, first = [], None
-    for line in lines[start + 2 : end]:  # header and separator skipped
-        fields = [f.strip() for f in line.strip().strip("|").split("|")]
+    for fields in printed_rows(lines, caption):
         first = fields[0] or first
         rows.append((first, fields[1], fields[2:]))
     return rows
 
 
-def _parse(text):
-    if "NA" in text:
-        return None
-    parts = [float(p) for p in text.split("±")]
-    return (parts[0], parts[1] if len(parts) == 2 else None)
-
-
 def test_transcription_matches_the_thesis_text():
-    lines = _thesis_text()
+    lines = thesis_lines()
     env_key = {label: env for env, label in tn.ENV_LABELS.items()} | {"PO-CN": "po_cn"}
     metric_key = {label: metric for metric, label in tn.METRIC_LABELS.items()}
     checked = 0
@@ -130,9 +109,9 @@ def test_transcription_matches_the_thesis_text():
         for first, metric_label, cells in rows:
             stored = table[key(first)][metric_key[metric_label]]
             if columns is None:
-                assert [_parse(c) for c in cells] == [stored], (caption, first, metric_label)
+                assert [parse_cell(c) for c in cells] == [stored], (caption, first, metric_label)
             else:
-                assert [_parse(c) for c in cells] == [stored[c] for c in columns], (caption, first, metric_label)
+                assert [parse_cell(c) for c in cells] == [stored[c] for c in columns], (caption, first, metric_label)
             checked += len(cells)
     assert checked == 16 * 5 + 12 * 5 * 2 + 16 * 4 + 16
 

@@ -6,7 +6,8 @@ import json
 import pytest
 
 from experiments.chapter3 import __main__ as chapter3
-from experiments.chapter3 import budgets, cells, communication
+from experiments import cells
+from experiments.chapter3 import budgets, communication
 
 
 @pytest.fixture(scope="module")

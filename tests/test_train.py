@@ -11,6 +11,8 @@ import pytest
 
 from marljax import algorithms
 from marljax.config import TrainConfig
+from marljax.loggers import scalars
+from marljax.sweep import config_keys, config_seeds, evaluation_keys, seed_keys
 from marljax.train import HyperParams, make_trainer
 
 
@@ -56,6 +58,23 @@ def test_vmapped_seeds_differ_and_repeat(trainer):
     assert metrics["eval_return"].shape == (3, trainer.derived.n_periods)
 
 
+def test_seed_stride_gives_the_thesis_seeds_and_leaves_the_default_as_it_was(tiny):
+    thesis = tiny.replace(seed=1, seeds=5, seed_stride=2000)
+    assert config_seeds(thesis) == [1, 2001, 4001, 6001, 8001]  # section 4.3.2
+    data = jax.random.key_data
+    assert np.array_equal(data(config_keys(thesis)), data(jax.vmap(jax.random.key)(jnp.array([1, 2001, 4001, 6001, 8001]))))
+    folded = jax.vmap(lambda seed: jax.random.fold_in(jax.random.key(seed), 1))(jnp.array([1, 2001, 4001, 6001, 8001]))
+    assert np.array_equal(data(evaluation_keys(1, 5, 2000)), data(folded))
+    # stride 1 (the default): the keys of seed, seed + 1, ... as before the stride existed
+    default = tiny.replace(seed=3, seeds=4)
+    assert default.seed_stride == 1 and config_seeds(default) == [3, 4, 5, 6]
+    assert np.array_equal(data(config_keys(default)), data(jax.vmap(jax.random.key)(jnp.arange(3, 7))))
+    assert np.array_equal(data(seed_keys(3, 4)), data(config_keys(default)))
+    assert set(scalars({"eval_return": [0.0] * 5}, thesis)) == {f"seed_{s}/eval_return" for s in (1, 2001, 4001, 6001, 8001)} | {
+        "mean/eval_return"
+    }
+
+
 def test_chunked_run_ends_with_the_state_of_one_scan(trainer, train):
     whole, _ = train(jax.random.key(2))
     advance = jax.jit(functools.partial(trainer.advance, n_periods=1))
@@ -63,6 +82,33 @@ def test_chunked_run_ends_with_the_state_of_one_scan(trainer, train):
     for _ in range(trainer.derived.n_periods):
         state, _ = advance(state)
     assert leaves_equal(state, whole)
+
+
+def test_the_best_model_is_the_actor_of_the_best_training_period(tiny):
+    """`best_actor` is the actor after the period of the highest train_return among periods that
+    finished an exploration episode, for each seed of a vmapped sweep. Periods of 50 steps with
+    100-step episodes finish episodes every other period; the others report a train_return of 0,
+    above every real (negative) CN return, which counting them would pick."""
+    config = dataclasses.replace(tiny, eval_every=500, total_steps=4_000)  # 6 periods of 50 steps
+    trainer = make_trainer(config)
+    advance = jax.jit(jax.vmap(functools.partial(trainer.advance, n_periods=1)))
+    state = jax.jit(jax.vmap(trainer.init))(jax.vmap(jax.random.key)(jnp.array([11, 12])))
+    actors, returns, episodes = [], [], []
+    for _ in range(trainer.derived.n_periods):
+        state, metrics = advance(state)
+        actors.append(jax.tree.map(np.asarray, state.actor))
+        returns.append(np.asarray(metrics["train_return"])[:, 0])
+        episodes.append(np.asarray(metrics["episodes"])[:, 0])
+    returns, episodes = np.stack(returns, axis=1), np.stack(episodes, axis=1)  # [seeds, periods]
+    finished = np.diff(episodes, axis=1, prepend=config.n_envs) > 0  # the warm-up ends one episode per environment
+    assert finished.any(axis=1).all() and not finished.all(axis=1).any()
+    assert (returns[~finished] == 0).all() and (returns[finished] < 0).all()  # counting the empty ones would pick them
+    for seed in range(2):
+        best = int(np.argmax(np.where(finished[seed], returns[seed], -np.inf)))
+        expected = jax.tree.map(lambda x, seed=seed: x[seed], actors[best])
+        assert leaves_equal(jax.tree.map(lambda x, seed=seed: x[seed], state.best_actor), expected)
+        assert float(state.best_return[seed]) == returns[seed, best]
+    assert not leaves_equal(state.best_actor, state.actor)  # here the best is not the last period's
 
 
 @pytest.mark.slow  # compiles one trainer per chunking
@@ -165,6 +211,8 @@ def test_continuous_actions_and_their_noise(tiny, noise):
         ({"critic_hidden": (64, 0)}, "critic_hidden must be a non-empty tuple of positive layer sizes"),
         ({"noise": "pink"}, "noise must be 'ou' or 'gaussian'"),
         ({"seeds": 0}, "seeds must be an integer >= 1, got 0"),
+        ({"seed_stride": 0}, "seed_stride must be an integer >= 1, got 0"),
+        ({"seed": 1, "seeds": 3, "seed_stride": 2**30}, "the last seed, seed \\+ seed_stride x \\(seeds - 1\\) = 2147483649"),
     ],
 )
 def test_bad_configs_fail_before_compiling(tiny, change, message):

@@ -16,7 +16,6 @@ there is not trained again (delete its files to redo it).
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Literal
 
@@ -25,7 +24,8 @@ import numpy as np
 import tyro
 
 import envs
-from experiments.chapter3 import analysis, budgets, cells, communication
+from experiments import cells
+from experiments.chapter3 import analysis, budgets, communication
 from experiments.chapter3 import thesis_numbers as thesis
 from marljax import report
 from marljax.train import make_trainer
@@ -66,9 +66,7 @@ class Experiment:
         return cells.run_cell(self.out, name, self.budget.config(env, algo, n_agents, **changes))
 
     def write(self, name: str, text: str) -> None:
-        self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / name).write_text(text)
-        print(f"wrote {self.out / name}")
+        cells.write_result(self.out, name, text)
 
     def heading(self, title: str) -> str:
         b = self.budget
@@ -283,17 +281,12 @@ def main(
 ) -> None:
     """Runs one chapter 3 experiment (or all) at a budget, on a subset of the environments,
     algorithms and (tables 3.2, 3.3) numbers of agents if asked."""
-    for name, chosen, allowed in (("envs", envs, ENVS), ("algos", algos, thesis.ALGORITHMS), ("agents", agents, thesis.N_AGENTS)):
-        unknown = [x for x in chosen if x not in allowed]
-        if unknown:
-            raise SystemExit(f"error: unknown {name} {unknown}; allowed: {', '.join(map(str, allowed))}")
+    cells.refuse_unknown({"envs": (envs, ENVS), "algos": (algos, thesis.ALGORITHMS), "agents": (agents, thesis.N_AGENTS)})
     experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents)
     for name, method in COMMANDS.items():
         if command in (name, "all"):
             method(experiment)
-    (experiment.out / "cells").mkdir(parents=True, exist_ok=True)
-    index = sorted(p.stem for p in (experiment.out / "cells").glob("*.json"))
-    (experiment.out / "cells" / "index.json").write_text(json.dumps(index, indent=1) + "\n")
+    cells.write_index(experiment.out)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,155 @@
+"""The cells of the thesis's tables, shared by every chapter: train an algorithm on an
+environment over the budget's seeds (one vmapped program), evaluate the greedy policies of
+the final model and of the best model by training reward, and keep the results.
+
+A cell's results live in `<results>/cells/<name>.json` (the config, the evaluation of every
+metric per seed and pooled for the final model and, under "best", for the best model, the
+learning curves, the wall time), `<name>.actor.msgpack` (the final actors of every seed) and
+`<name>.best.msgpack` (the best model's actors: those of the evaluation period whose
+exploration episodes had the highest mean return, `TrainState.best_actor`; thesis section
+4.4.1). Chapter 3's tables read the final model, chapter 4's the best. Each file is written
+to a temporary one and renamed, the record last, and a cell whose record exists is not run
+again: an interrupted experiment loses at most the cell it was running. Records written
+before the best model was kept (chapter 3's committed ones) have no "best" and no best
+actors; the final model's fields read as before.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import jax
+import numpy as np
+from flax import serialization
+
+from marljax import report
+from marljax.config import TrainConfig
+from marljax.run import config_from_json, config_to_json
+from marljax.sweep import config_keys, config_seeds, evaluate_seeds
+from marljax.train import make_trainer
+
+Model = Literal["final", "best"]
+ACTOR_FILES: dict[str, str] = {"final": "actor", "best": "best"}  # <name>.<this>.msgpack
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_bytes(data)
+    os.replace(temporary, path)
+
+
+def evaluate(config: TrainConfig, actors: Any, message_noise: float = 0.0, env: Any = None) -> dict:
+    """Per-episode metrics `[seeds, episodes]` of every seed's greedy policy (in `env` if given)."""
+    return evaluate_seeds(make_trainer(config), actors, message_noise=message_noise, env=env)
+
+
+def evaluation_record(env: Any, per_episode: dict) -> dict:
+    """The pooled summary and the per-episode values of an evaluation, as a record keeps them."""
+    return {
+        "metrics": report.summarise(env, per_episode),
+        "per_episode_return": np.asarray(per_episode["return"]).tolist(),
+        "per_episode": {metric: np.asarray(per_episode[metric]).tolist() for metric in env.table_metrics},
+    }
+
+
+def run_cell(results_dir: Path, name: str, config: TrainConfig, log=print) -> dict:
+    """The cell's record, training it first unless its record exists."""
+    record_path = results_dir / "cells" / f"{name}.json"
+    if record_path.exists():
+        return json.loads(record_path.read_text())
+    trainer = make_trainer(config)
+    seeds = config_seeds(config)
+    log(f"{name}: training {config.algo} on {config.env} ({config.n_agents} agents), seeds {seeds}")
+    train = jax.jit(jax.vmap(trainer.train))
+    start = time.perf_counter()
+    states, metrics = jax.block_until_ready(train(config_keys(config)))
+    seconds = time.perf_counter() - start
+    if not np.all(np.asarray(metrics["finite"])):
+        raise RuntimeError(f"{name}: a loss or parameter became NaN or inf")
+    final = evaluation_record(trainer.env, evaluate_seeds(trainer, states.actor))
+    best = evaluation_record(trainer.env, evaluate_seeds(trainer, states.best_actor))
+    best_return = np.asarray(states.best_return, dtype=float)
+    best["train_return"] = [float(r) if np.isfinite(r) else None for r in best_return]  # None: no period finished an episode
+    record = {
+        "name": name,
+        "config": config_to_json(config),
+        "seeds": seeds,
+        "episodes_per_seed": config.final_eval_episodes,
+        **final,
+        "best": best,
+        "curve": {
+            "episodes": np.asarray(metrics["episodes"])[0].tolist(),  # the first seed's (chapter 3's records)
+            "seed_episodes": np.asarray(metrics["episodes"]).tolist(),  # every seed's: episodes may end early
+            "eval_return": np.asarray(metrics["eval_return"]).tolist(),
+            "train_return": np.asarray(metrics["train_return"]).tolist(),
+        },
+        "seconds": seconds,  # compilation included
+        "frames_per_second": config.total_steps * config.seeds / seconds,
+        "machine": report.machine(),
+    }
+    for model, actors in (("final", states.actor), ("best", states.best_actor)):
+        path = results_dir / "cells" / f"{name}.{ACTOR_FILES[model]}.msgpack"
+        write_atomically(path, serialization.to_bytes(jax.device_get(actors)))
+    write_atomically(record_path, (json.dumps(record, indent=1) + "\n").encode())
+    summary = final["metrics"]["return"], best["metrics"]["return"]
+    log(
+        f"{name}: reward {summary[0]['mean']:.2f} ± {summary[0]['std']:.2f} (final model),"
+        f" {summary[1]['mean']:.2f} ± {summary[1]['std']:.2f} (best by training reward) in {seconds:.0f} s"
+    )
+    return record
+
+
+def load_actors(results_dir: Path, record: dict, model: Model = "final") -> tuple[TrainConfig, Any]:
+    """A finished cell's config and trained actors (every seed): the final model's or the best's."""
+    config = config_from_json(record["config"])
+    path = results_dir / "cells" / f"{record['name']}.{ACTOR_FILES[model]}.msgpack"
+    if not path.exists():
+        raise ValueError(f"{record['name']}: no {model} model's actors ({path.name}); the cell was run before they were kept")
+    trainer = make_trainer(config)
+    like = jax.eval_shape(jax.vmap(trainer.init_actor), config_keys(config))
+    like = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), like)
+    return config, serialization.from_bytes(like, path.read_bytes())
+
+
+def model_record(record: dict, model: Model = "final") -> dict:
+    """The part of a record that evaluates `model`: the record itself for the final model, its
+    "best" for the best one (refused, saying so, for records written before it was kept)."""
+    if model == "final":
+        return record
+    if "best" not in record:
+        raise ValueError(f"{record['name']}: the record has no best model (written before it was kept); delete it to rerun")
+    return record["best"]
+
+
+def cell_summary(record: dict, model: Model = "final") -> dict:
+    """metric -> (mean, std) of a record's final or best model, for the tables."""
+    return {name: (cell["mean"], cell["std"]) for name, cell in model_record(record, model)["metrics"].items()}
+
+
+def refuse_unknown(choices: dict[str, tuple[Sequence[Any], Sequence[Any]]]) -> None:
+    """Exits with what is allowed when a command-line choice is not: `choices` maps an
+    option's name to (what was chosen, what is allowed)."""
+    for name, (chosen, allowed) in choices.items():
+        unknown = [x for x in chosen if x not in allowed]
+        if unknown:
+            raise SystemExit(f"error: unknown {name} {unknown}; allowed: {', '.join(map(str, allowed))}")
+
+
+def write_result(out: Path, name: str, text: str) -> None:
+    """A table or note of an experiment, `out/name`, said on the terminal."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / name).write_text(text)
+    print(f"wrote {out / name}")
+
+
+def write_index(out: Path) -> None:
+    """`cells/index.json`: the names of the cells whose records are there."""
+    (out / "cells").mkdir(parents=True, exist_ok=True)
+    index = sorted(p.stem for p in (out / "cells").glob("*.json") if p.name != "index.json")
+    (out / "cells" / "index.json").write_text(json.dumps(index, indent=1) + "\n")
