@@ -16,6 +16,7 @@ actors; the final model's fields read as before.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -58,11 +59,22 @@ def evaluation_record(env: Any, per_episode: dict) -> dict:
     }
 
 
-def run_cell(results_dir: Path, name: str, config: TrainConfig, log=print) -> dict:
-    """The cell's record, training it first unless its record exists."""
+def run_cell(results_dir: Path, name: str, config: TrainConfig, log=print, same_config: bool = False) -> dict:
+    """The cell's record, training it first unless its record exists. With `same_config`, a
+    record trained with another config is refused, naming what differs, rather than reused
+    (chapter 3's committed records predate fields whose defaults have changed since)."""
     record_path = results_dir / "cells" / f"{name}.json"
     if record_path.exists():
-        return json.loads(record_path.read_text())
+        record = json.loads(record_path.read_text())
+        if same_config:
+            trained = config_from_json(record["config"])
+            differ = [f.name for f in dataclasses.fields(TrainConfig) if getattr(trained, f.name) != getattr(config, f.name)]
+            if differ:
+                raise ValueError(
+                    f"{record_path} was trained with another config (differs in: {', '.join(differ)});"
+                    f" delete {results_dir / 'cells' / name}.* to train it again"
+                )
+        return record
     trainer = make_trainer(config)
     seeds = config_seeds(config)
     log(f"{name}: training {config.algo} on {config.env} ({config.n_agents} agents), seeds {seeds}")

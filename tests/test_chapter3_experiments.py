@@ -3,6 +3,7 @@ numbers stand next to the thesis's, and a finished cell is not trained again."""
 
 import json
 
+import jax
 import pytest
 
 from experiments.chapter3 import __main__ as chapter3
@@ -67,3 +68,17 @@ def test_the_scaling_table_has_a_row_and_a_reference_per_agent_count(tmp_path):
     assert f"| 3 | Reward | {ours['mean']:.2f} ± {ours['std']:.2f} (-4.02 ± 0.32) |" in table  # the thesis's MADDPG, 3 agents
     references = table.split("| # agents | scripted policy | random policy |")[1].splitlines()
     assert references[2].startswith("| 3 | ") and len(references) == 3  # one row, for the one agent count run
+
+
+def test_the_committed_records_still_read_without_the_best_model():
+    """Chapter 3's reduced records were written before the best model was kept: their final
+    model's results and actors read as before, and asking for the best says why it is not there."""
+    out = chapter3.ROOT / "reduced"
+    record = json.loads((out / "cells" / "cn-2-maddpg.json").read_text())
+    assert "best" not in record and set(chapter3.ours(record, "cn")) == {"return", "distance", "collisions"}
+    config, actors = cells.load_actors(out, record)
+    assert config.seed_stride == 1 and jax.tree.leaves(actors)[0].shape[0] == config.seeds
+    with pytest.raises(ValueError, match="no best model"):
+        cells.cell_summary(record, "best")
+    with pytest.raises(ValueError, match="no best model's actors"):
+        cells.load_actors(out, record, "best")

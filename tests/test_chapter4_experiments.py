@@ -1,0 +1,250 @@
+"""The chapter 4 experiment commands at the smoke budget: every output is written, our
+numbers stand next to the thesis's, a finished cell is not trained again, bad choices are
+refused with what is allowed, and the thesis's numbers are transcribed as printed.
+
+Until CDC is registered (it is being built on its own branch), a stand-in with its
+interface plays it: shared actors independent of N and a `networks.messages` that returns a
+"heat_kernel" [N, N]. Its variants (figure 4.10, table 4.5) need CDC's own settings, so the
+default suite runs those commands with CDC itself only; the settings are checked once CDC
+is there.
+"""
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from experiments import cells
+from experiments.chapter4 import __main__ as chapter4
+from experiments.chapter4 import analysis, budgets
+from experiments.chapter4 import thesis_numbers as thesis
+from marljax import algorithms, objectives
+from marljax.algorithms.common import Algorithm, Critic, memoryless
+from marljax.config import TrainConfig, derive
+from marljax.networks import AgentMLP
+from marljax.sweep import config_seeds
+from tests.thesis_text import parse_cell, printed_rows, thesis_lines
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def stand_in_cdc(obs_dim, action_size, config, settings):
+    """CDC's interface without CDC: one shared actor on each agent's own observation, MADDPG's
+    critics, and as "heat kernel" a softmax over the other agents of minus squared distances."""
+    actor = AgentMLP(config.actor_hidden, action_size, shared=True)
+    critic = Critic(config.critic_hidden, shared=False, sees_all=True)
+
+    def closeness(obs):
+        return -jnp.sum((obs[..., :, None, :] - obs[..., None, :, :]) ** 2, axis=-1)
+
+    def messages(params, obs, carry, masks, key=None, message_noise=0.0):
+        scores = closeness(obs)
+        heat = jax.nn.softmax(jnp.where(jnp.eye(obs.shape[-2], dtype=bool), -jnp.inf, scores), axis=-1)
+        return actor.apply(params, obs), carry, {"heat_kernel": heat, "edge_weights": jax.nn.sigmoid(scores)}
+
+    networks = memoryless(
+        actor_init=lambda key, obs: actor.init(key, obs),
+        actor_apply=lambda params, obs, masks: actor.apply(params, obs),
+        critic_init=lambda key, obs: critic.init(key, obs, action_size),
+        q=critic.q,
+        actor_per_agent=False,
+        critic_per_agent=True,
+    )
+    return dataclasses.replace(networks, messages=messages)
+
+
+STAND_IN = Algorithm(
+    "cdc", "a stand-in with CDC's interface", stand_in_cdc, objectives.DETERMINISTIC, agent_count_free=lambda c, s: True
+)
+SETTING = ("formation_control", 4)
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Every command on Formation Control N = 4 with DDPG and CDC: two cells in all, which table
+    4.3 (tested with 3 and 4 agents) and table 4.4 use in place of Pack Control and N = 10."""
+    root = tmp_path_factory.mktemp("chapter4")
+    with pytest.MonkeyPatch.context() as patch:
+        if not chapter4.built("cdc"):
+            patch.setitem(algorithms.ALGORITHMS, "cdc", STAND_IN)
+        patch.setattr(chapter4, "ABLATIONS", {"": chapter4.ABLATIONS[""]})
+        patch.setattr(chapter4, "THRESHOLDS", {thesis.DEFAULT_THRESHOLD: {}})
+        patch.setattr(chapter4, "DEGREE_SETTINGS", (SETTING,))
+        patch.setattr(thesis, "TABLE_4_3_TRAINED", SETTING)
+        for command in chapter4.COMMANDS:
+            chapter4.main(command, "smoke", envs=(SETTING[0],), algos=("ddpg", "cdc"), agents=(3, 4), results_dir=root)
+    return root / "smoke"
+
+
+def best(record, metric):
+    cell = record["best"]["metrics"][metric]
+    return f"{cell['mean']:.2f} ± {cell['std']:.2f}"
+
+
+def test_every_command_writes_its_results(results):
+    names = {p.name for p in results.iterdir()}
+    expected = {"table_4_1.md", "figures_4_4_4_5.md", "table_4_3.md", "table_4_4.md", "figures_4_6_4_7.md"}
+    expected |= {"figures_4_8_4_9.md", "figure_4_10.md", "table_4_5.md"}
+    expected |= {"figure_4_5.png", "figure_4_7.png", "figure_4_9.png", "figure_4_10.png"}
+    assert expected <= names, expected - names
+    assert all((results / name).read_bytes().startswith(PNG) for name in expected if name.endswith(".png"))
+    assert json.loads((results / "cells" / "index.json").read_text()) == ["formation_control-4-cdc", "formation_control-4-ddpg"]
+
+
+def test_table_4_1_reports_the_best_model_beside_the_thesis(results):
+    record = json.loads((results / "cells" / "formation_control-4-ddpg.json").read_text())
+    assert record["seeds"] == [1, 2001] and record["episodes_per_seed"] == budgets.get("smoke").test_episodes
+    assert len(record["best"]["train_return"]) == 2 and (results / "cells" / "formation_control-4-ddpg.best.msgpack").exists()
+    table = (results / "table_4_1.md").read_text()
+    assert "Budget `smoke`" in table and "## Formation Control" in table and "## Line Control" not in table
+    assert f"| DDPG | {best(record, 'return')} (-39.43 ± 12.37) | {best(record, 'time_to_solve')} (50.00 ± 0.00) |" in table
+    assert "| MADDPG | — (-19.86 ± 6.04) |" in table  # built, not asked for
+    assert "| ST-MARL | not built yet (-20.24 ± 3.00) |" in table
+    final = record["metrics"]["return"]
+    assert f"| Formation Control N = 4 | DDPG | {best(record, 'return')} | {final['mean']:.2f} ± {final['std']:.2f} |" in table
+
+
+def test_table_4_3_runs_the_trained_actors_with_other_teams(results):
+    table = (results / "table_4_3.md").read_text()
+    ddpg = json.loads((results / "cells" / "formation_control-4-ddpg.json").read_text())
+    cdc = json.loads((results / "cells" / "formation_control-4-cdc.json").read_text())
+    # With the trained team the evaluation is the cell's own (the same keys, the same episodes).
+    assert f"| 4 | {best(ddpg, 'distance')} (3.52 ± 1.67) | {best(cdc, 'distance')} (1.09 ± 0.10) |" in table
+    assert "| 3 | " in table and "| 5 | " not in table
+
+
+def test_the_communication_analyses_read_cdc_s_heat_kernel(results):
+    degrees = (results / "table_4_4.md").read_text()
+    assert "| Formation Control N = 4 | " in degrees and "exceeds 1/N" in degrees
+    graphs = (results / "figures_4_6_4_7.md").read_text()
+    assert "Formation Control N = 4: t = 0, " in graphs
+    averaged = (results / "figures_4_8_4_9.md").read_text()
+    assert "| Formation Control N = 4 | " in averaged
+    assert "CDC (heat kernel, LSTM critic)" in (results / "figure_4_10.md").read_text()
+    assert "| CDC s = 0.05 | " in (results / "table_4_5.md").read_text()
+
+
+def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("trained again")
+
+    monkeypatch.setattr(cells, "make_trainer", refuse)
+    if not chapter4.built("cdc"):
+        monkeypatch.setitem(algorithms.ALGORITHMS, "cdc", STAND_IN)
+    (results / "table_4_1.md").unlink()
+    chapter4.main("table-4-1", "smoke", envs=(SETTING[0],), algos=("ddpg", "cdc"), agents=(4,), results_dir=results.parent)
+    assert (results / "table_4_1.md").exists()
+    other = budgets.get("smoke").config(*SETTING, "ddpg", batch_size=32)  # a record of another config is not reused
+    with pytest.raises(ValueError, match="was trained with another config \\(differs in: batch_size\\); delete"):
+        cells.run_cell(results, "formation_control-4-ddpg", other, same_config=True)
+
+
+def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
+    allowed = "navigation_control, formation_control, line_control, pack_control"
+    with pytest.raises(SystemExit, match=f"unknown envs \\['nowhere'\\]; allowed: {allowed}"):
+        chapter4.main("table-4-1", "smoke", envs=("nowhere",), results_dir=tmp_path)
+    with pytest.raises(SystemExit, match="unknown algos \\['qmix'\\]; allowed: ddpg, maddpg, commnet, maac, cdc"):
+        chapter4.main("table-4-1", "smoke", algos=("qmix",), results_dir=tmp_path)
+    with pytest.raises(SystemExit, match="unknown agents \\[12\\]; allowed: 3, 4, 5, 6, 7, 8, 10"):
+        chapter4.main("table-4-1", "smoke", agents=(12,), results_dir=tmp_path)
+    with pytest.raises(ValueError, match="unknown budget 'huge'"):
+        budgets.get("huge")
+    with pytest.raises(ValueError, match="formation_control has no preset with 5 agents; table 4.1 runs 4 \\(basic\\), 10"):
+        budgets.get("reduced").config("formation_control", 5, "maddpg")
+
+
+def test_the_budgets_follow_section_4_3_2():
+    b = budgets.get("thesis")
+    formation, navigation, scalable = (b.config(*s, "maddpg") for s in (SETTING, ("navigation_control", 3), ("pack_control", 8)))
+    assert (formation.total_steps, formation.learning_starts, formation.eval_every) == (50_000 * 50, 50_000, 50_000)
+    assert derive(formation).n_periods == 49 and navigation.total_steps == 100_000 * 25 and scalable.total_steps == 30_000 * 50
+    assert (formation.batch_size, formation.buffer_size, formation.final_eval_episodes) == (1024, 10**6, 100)
+    assert formation.actor_hidden == formation.critic_hidden == (64, 64)
+    assert config_seeds(formation) == list(thesis.SEEDS) == b.seed_numbers()
+    reduced = budgets.get("reduced").config(*SETTING, "maddpg")
+    assert reduced.total_steps * 10 == formation.total_steps and reduced.buffer_size == reduced.total_steps
+    for budget in budgets.BUDGETS.values():  # every cell's schedule is valid
+        for setting in thesis.SETTINGS:
+            derive(budget.config(*setting, "maddpg"))
+
+
+@pytest.mark.skipif(not hasattr(TrainConfig(), "cdc"), reason="CDC's settings are not in TrainConfig yet")
+def test_cdc_s_variants_are_valid_settings():
+    config = budgets.get("smoke").config(*SETTING, "cdc")
+    for _, changes in [*chapter4.ABLATIONS.values(), *((None, c) for c in chapter4.THRESHOLDS.values())]:
+        derive(config.replace(**changes))
+    assert config.cdc.heat_threshold == thesis.DEFAULT_THRESHOLD
+
+
+def test_ddpg_roles_keep_the_leaders_and_cycle_the_members():
+    assert chapter4.ddpg_roles(4, 8, 2).tolist() == [0, 1, 2, 3, 2, 3, 2, 3]
+    assert chapter4.ddpg_roles(4, 3, 2).tolist() == [0, 1, 2]
+    assert chapter4.ddpg_roles(4, 6, 0).tolist() == [0, 1, 2, 3, 0, 1]
+
+
+def test_degrees_count_the_weights_above_uniform_at_the_first_and_last_step():
+    heat = np.full((2, 3, 3, 3), 1 / 3)  # [E, T, N, N]: uniform, no connection
+    heat[0, 0] = [[0.1, 0.8, 0.1], [0.5, 0.0, 0.5], [0.2, 0.2, 0.6]]
+    heat[1, 1] = [[0.9, 0.05, 0.05], [0.4, 0.2, 0.4], [0.6, 0.4, 0.0]]
+    degree = analysis.degrees(heat, 1 / 3)
+    running = np.array([[True, True, True], [True, True, False]])  # the second episode ends after step 1
+    first, last = analysis.first_and_last(degree, running)
+    assert first.tolist() == [[1, 2, 0], [0, 0, 0]] and last.tolist() == [[0, 0, 0], [0, 2, 2]]
+
+
+def test_the_thesis_numbers_have_their_shapes_and_repeat_where_the_runs_are_the_same():
+    assert list(thesis.TABLE_4_1) == list(thesis.SETTINGS) and len(thesis.SETTINGS) == 8
+    for (env, _), rows in thesis.TABLE_4_1.items():
+        assert list(rows) == list(thesis.THESIS_ALGORITHMS)
+        assert all(tuple(cell) == thesis.ENV_METRICS[env] for cell in rows.values())
+    assert set(chapter4.ALGORITHMS) <= set(thesis.THESIS_ALGORITHMS) and list(thesis.TABLE_4_3) == [3, 4, 5, 6, 7, 8]
+    for algo in ("ddpg", "cdc"):
+        assert thesis.TABLE_4_3[4][algo] == thesis.TABLE_4_1["pack_control", 4][algo]["distance"]
+    default, cdc = thesis.TABLE_4_5[thesis.DEFAULT_THRESHOLD], thesis.TABLE_4_1[thesis.THRESHOLD_SETTING]["cdc"]
+    assert {m: default[m] for m in ("return", "time_to_solve")} == {m: cdc[m] for m in ("return", "time_to_solve")}
+    assert default["success"] == (0.99, 0.1) and cdc["success"] == (0.99, 0.12)  # printed so: one std differs
+    assert all(set(row) == {"first", "last"} for row in thesis.TABLE_4_4.values()) and len(thesis.TABLE_4_4) == 4
+
+
+def test_transcription_matches_the_thesis_text():
+    lines = thesis_lines()
+    by_label = {label: algo for algo, label in thesis.ALGORITHM_LABELS.items()}
+    rows = [fields for fields in printed_rows(lines, "Table 4.1:") if fields[0] in by_label]
+    settings = iter(zip(thesis.SETTINGS[::2], thesis.SETTINGS[1::2]))
+    checked = 0
+    for start in range(0, len(rows), len(by_label)):  # nine rows per environment, in the thesis's order
+        basic, scalable = next(settings)
+        for fields in rows[start : start + len(by_label)]:
+            stored = thesis.TABLE_4_1[basic][by_label[fields[0]]], thesis.TABLE_4_1[scalable][by_label[fields[0]]]
+            assert [parse_cell(c) for c in fields[1:]] == [*stored[0].values(), *stored[1].values()], fields[0]
+            checked += 6
+    for fields in printed_rows(lines, "Table 4.3:"):
+        assert [parse_cell(c) for c in fields[1:]] == [thesis.TABLE_4_3[int(fields[0])][a] for a in ("ddpg", "cdc")]
+        checked += 2
+    environments = {f"{thesis.ENV_LABELS[env]} $N = {n}$": (env, n) for env, n in thesis.SETTINGS}
+    for fields in printed_rows(lines, "Table 4.4:")[1:]:  # below the second header row
+        assert [parse_cell(c) for c in fields[1:]] == list(thesis.TABLE_4_4[environments[fields[0]]].values())
+        checked += 2
+    for fields in printed_rows(lines, "Table 4.5:")[1:]:
+        s = float(fields[0].split("=")[1].strip(" $"))
+        assert [parse_cell(c) for c in fields[1:]] == list(thesis.TABLE_4_5[s].values())
+        checked += 3
+    assert checked == 9 * 6 * 4 + 6 * 2 + 4 * 2 + 5 * 3
+
+
+@pytest.mark.slow  # four more smoke cells: Pack Control's leaders, its scalable team, table 4.3's six teams
+def test_pack_control_s_tables_and_figures(tmp_path):
+    with pytest.MonkeyPatch.context() as patch:
+        if not chapter4.built("cdc"):
+            patch.setitem(algorithms.ALGORITHMS, "cdc", STAND_IN)
+        for command in ("table-4-1", "table-4-3", "table-4-4", "figures-4-6-4-7", "figures-4-8-4-9"):
+            chapter4.main(command, "smoke", envs=("pack_control",), algos=("ddpg", "cdc"), results_dir=tmp_path)
+    out = tmp_path / "smoke"
+    table = (out / "table_4_3.md").read_text()
+    assert all(f"| {n} | " in table for n in range(3, 9)) and "(6.49 ± 2.17)" in table
+    assert "| Dynamic Pack Control N = 8 | " in (out / "table_4_4.md").read_text()
+    assert "Dynamic Pack Control N = 4: t = 0, " in (out / "figures_4_6_4_7.md").read_text()
+    assert (out / "figure_4_9.png").read_bytes().startswith(PNG)
