@@ -160,6 +160,15 @@ def write_result(out: Path, name: str, text: str) -> None:
     print(f"wrote {out / name}")
 
 
+def run_commands(commands: dict[str, Any], command: str, experiment: Any) -> None:
+    """Runs `command` of a chapter's `commands` (name -> method; "all": every one, in order)
+    on `experiment`, then indexes the cells in its results folder (`experiment.out`)."""
+    for name, method in commands.items():
+        if command in (name, "all"):
+            method(experiment)
+    write_index(experiment.out)
+
+
 def write_index(out: Path) -> None:
     """`cells/index.json`: the names of the cells whose records are there."""
     (out / "cells").mkdir(parents=True, exist_ok=True)

@@ -142,6 +142,20 @@ def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
         cells.run_cell(results, "formation_control-4-ddpg", other, same_config=True)
 
 
+@pytest.mark.skipif(chapter4.built("cdc"), reason="CDC is built")
+def test_before_cdc_is_built_its_rows_say_so(tmp_path, capsys):
+    for command in ("table-4-1", "table-4-3", "table-4-4", "table-4-5", "figure-4-10"):
+        chapter4.main(command, "smoke", envs=(SETTING[0], "pack_control"), algos=("cdc",), agents=(4, 10), results_dir=tmp_path)
+    out = tmp_path / "smoke"
+    assert "| CDC | not built yet (-4.22 ± 1.46) | not built yet (11.82 ± 5.49) |" in (out / "table_4_1.md").read_text()
+    assert "| 4 | — (3.52 ± 1.67) | not built yet (1.09 ± 0.10) |" in (out / "table_4_3.md").read_text()
+    assert "| Formation Control N = 10 | not built yet (2.20 ± 1.70) |" in (out / "table_4_4.md").read_text()
+    assert "| CDC s = 0.01 | not built yet (-4.48 ± 1.62) |" in (out / "table_4_5.md").read_text()
+    assert "no figure" in (out / "figure_4_10.md").read_text() and not list((out / "cells").glob("*.msgpack"))
+    chapter4.main("table-4-4", "smoke", algos=("ddpg",), results_dir=tmp_path)
+    assert "table-4-4: cdc is not among --algos; skipped" in capsys.readouterr().out
+
+
 def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
     allowed = "navigation_control, formation_control, line_control, pack_control"
     with pytest.raises(SystemExit, match=f"unknown envs \\['nowhere'\\]; allowed: {allowed}"):

@@ -283,10 +283,7 @@ def main(
     algorithms and (tables 3.2, 3.3) numbers of agents if asked."""
     cells.refuse_unknown({"envs": (envs, ENVS), "algos": (algos, thesis.ALGORITHMS), "agents": (agents, thesis.N_AGENTS)})
     experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents)
-    for name, method in COMMANDS.items():
-        if command in (name, "all"):
-            method(experiment)
-    cells.write_index(experiment.out)
+    cells.run_commands(COMMANDS, command, experiment)
 
 
 if __name__ == "__main__":

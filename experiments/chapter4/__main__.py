@@ -143,6 +143,14 @@ class Experiment:
     def skipped(self, command: str, why: str) -> None:
         print(f"{command}: {why}; skipped")
 
+    def without_cdc(self, command: str, settings: list[tuple[str, int]]) -> bool:
+        """Whether a command of CDC's has nothing to run: CDC not asked for, or none of its settings."""
+        if "cdc" not in self.algos:
+            self.skipped(command, "cdc is not among --algos")
+        elif not settings:
+            self.skipped(command, "no setting selected")
+        return "cdc" not in self.algos or not settings
+
     # --- table 4.1 and figures 4.4, 4.5 -----------------------------------------------------------
     def table_4_1(self) -> None:
         settings = self.selected()
@@ -269,7 +277,7 @@ class Experiment:
     def cdc_episodes(self, setting: tuple[str, int], n_episodes: int, seeds: int | None = None) -> list[dict] | None:
         """CDC's best model's test episodes on `setting` through `networks.messages`, one dict
         per seed (`play_messages`, from the keys of the seed's test episodes); None before CDC is built."""
-        record = self.cell(setting, "cdc") if "cdc" in self.algos else None
+        record = self.cell(setting, "cdc")
         if record is None:
             return None
         config, actors = cells.load_actors(self.out, record, "best")
@@ -282,8 +290,8 @@ class Experiment:
 
     def table_4_4(self) -> None:
         settings = self.selected(DEGREE_SETTINGS)
-        if not settings:
-            return self.skipped("table-4-4", "no setting selected")
+        if self.without_cdc("table-4-4", settings):
+            return
         mine: dict[tuple[str, int], dict[str, Any]] = {}
         for setting in settings:
             played = self.cdc_episodes(setting, self.budget.test_episodes)
@@ -334,6 +342,8 @@ class Experiment:
         return rows
 
     def figures_4_6_4_7(self) -> None:
+        if self.without_cdc("figures-4-6-4-7", self.selected()):
+            return
         text = self.heading("Figures 4.6 and 4.7: CDC's graphs over an episode")
         for figure, settings in GRAPH_FIGURES.items():
             rows = self.graph_rows(settings)
@@ -343,7 +353,7 @@ class Experiment:
                 analysis.graph_figure(path, rows, title)
                 steps = "; ".join(f"{name}: t = {', '.join(map(str, row['steps']))}" for name, row in rows.items())
                 text += f"- `{path.name}`: {steps}\n"
-        if "cdc" not in self.algos or not built("cdc"):
+        if not built("cdc"):
             text += f"\nCDC is {analysis.NOT_BUILT}: no figure.\n"
         text += (
             "\nThe first seed's best model plays its first test episode; each panel shows the positions at step t, the"
@@ -353,6 +363,8 @@ class Experiment:
         self.write("figures_4_6_4_7.md", text)
 
     def figures_4_8_4_9(self) -> None:
+        if self.without_cdc("figures-4-8-4-9", self.selected()):
+            return
         text = self.heading("Figures 4.8 and 4.9: CDC's episode-averaged graphs")
         for figure, settings in AVERAGED_FIGURES.items():
             rows = {name: row["weights"].mean(axis=0) for name, row in self.graph_rows(settings).items()}
@@ -364,7 +376,7 @@ class Experiment:
                 for name, centrality in centralities.items():
                     text += f"| {name} | {', '.join(f'{c:.3f}' for c in centrality)} |\n"
                 text += "\n"
-        if "cdc" not in self.algos or not built("cdc"):
+        if not built("cdc"):
             text += f"CDC is {analysis.NOT_BUILT}: no figure.\n\n"
         text += (
             "H = the mean of H*^t over the steps of the episode of figures 4.6 and 4.7 (section 4.5); node size and"
@@ -376,16 +388,17 @@ class Experiment:
     # --- figure 4.10 and table 4.5 ------------------------------------------------------------
     def cdc_variants(self, variants: dict[Any, tuple[str, dict]], tag: Any) -> dict[Any, dict]:
         """The records of CDC's variants on table 4.5's setting (Formation Control N = 4)."""
-        setting = thesis.THRESHOLD_SETTING
-        if setting not in self.selected() or "cdc" not in self.algos or not built("cdc"):
+        if not built("cdc"):
             return {}
-        return {key: self.cell(setting, "cdc", tag(key), **changes) for key, (_, changes) in variants.items()}
+        return {key: self.cell(thesis.THRESHOLD_SETTING, "cdc", tag(key), **changes) for key, (_, changes) in variants.items()}
 
     def figure_4_10(self) -> None:
+        if self.without_cdc("figure-4-10", self.selected((thesis.THRESHOLD_SETTING,))):
+            return
         records = self.cdc_variants(ABLATIONS, lambda key: key)
         text = self.heading(f"Figure 4.10: CDC's variants on {label(thesis.THRESHOLD_SETTING)}")
         if not records:
-            self.write("figure_4_10.md", text + f"CDC is {analysis.NOT_BUILT} (or the setting is not selected): no figure.\n")
+            self.write("figure_4_10.md", text + f"CDC is {analysis.NOT_BUILT}: no figure.\n")
             return
         panels = {label(thesis.THRESHOLD_SETTING): {ABLATIONS[key][0]: curve(r) for key, r in records.items()}}
         analysis.learning_curves(self.out / "figure_4_10.png", panels, f"Figure 4.10 ({self.budget.name})", columns=1)
@@ -397,6 +410,8 @@ class Experiment:
         self.write("figure_4_10.md", text)
 
     def table_4_5(self) -> None:
+        if self.without_cdc("table-4-5", self.selected((thesis.THRESHOLD_SETTING,))):
+            return
         variants = {s: ("", changes) for s, changes in THRESHOLDS.items()}
         records = self.cdc_variants(variants, lambda s: f"s_{s:g}" if THRESHOLDS[s] else "")
         metrics = thesis.ENV_METRICS[thesis.THRESHOLD_SETTING[0]]
@@ -452,10 +467,7 @@ def main(
     algorithms and numbers of agents (table 4.1's settings; table 4.3's tested teams) if asked."""
     cells.refuse_unknown({"envs": (envs, ENVS), "algos": (algos, ALGORITHMS), "agents": (agents, AGENTS)})
     experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents)
-    for name, method in COMMANDS.items():
-        if command in (name, "all"):
-            method(experiment)
-    cells.write_index(experiment.out)
+    cells.run_commands(COMMANDS, command, experiment)
 
 
 if __name__ == "__main__":
