@@ -176,7 +176,7 @@ class Experiment:
                     mine.setdefault(algo, {}).update(cells_of)
             text += f"## {thesis.ENV_LABELS[env]}\n\n"
             text += analysis.comparison_table(
-                columns, thesis.THESIS_ALGORITHMS, mine, theirs, {}, thesis.ALGORITHM_LABELS, "Algorithm"
+                columns, thesis.THESIS_ALGORITHMS, mine, theirs, thesis.ALGORITHM_LABELS, "Algorithm"
             )
             if env == "navigation_control":
                 text += (
@@ -251,7 +251,7 @@ class Experiment:
                 mine[n][algo] = (float(distance.mean()), float(distance.std()))
         columns = [(algo, thesis.ALGORITHM_LABELS[algo]) for algo in ("ddpg", "cdc")]
         text = self.heading(f"Table 4.3: trained with {trained[1]} agents on {thesis.ENV_LABELS[trained[0]]}, tested with 3 to 8")
-        text += analysis.comparison_table(columns, tested, mine, thesis.TABLE_4_3, {}, {}, "# agents")
+        text += analysis.comparison_table(columns, tested, mine, thesis.TABLE_4_3, {}, "# agents")
         text += (
             "\nThe metric is the farthest agent's distance to the landmark (the environment's `distance`), over the"
             " test episodes of every seed's best model. CDC's actors are independent of N and run as trained."
@@ -311,7 +311,7 @@ class Experiment:
         columns = [("first", "Beginning of episode"), ("last", "End of episode")]
         text = self.heading("Table 4.4: degree centrality of CDC's graphs")
         text += analysis.comparison_table(
-            columns, settings, mine, thesis.TABLE_4_4, {}, {s: label(s) for s in settings}, "Environment"
+            columns, settings, mine, thesis.TABLE_4_4, {s: label(s) for s in settings}, "Environment"
         )
         text += (
             "\nAn agent's degree is the number of other agents v whose weight H*_uv in its message (eq. 4.6) exceeds"
@@ -406,7 +406,7 @@ class Experiment:
         columns = [(m, thesis.METRIC_LABELS[m]) for m in metrics]
         mine = {ABLATIONS[key][0]: ours(r, metrics) for key, r in records.items()}
         text += "`figure_4_10.png`: learning curves as figures 4.4, 4.5. The best models' test episodes:\n\n"
-        text += analysis.comparison_table(columns, list(mine), mine, {}, {}, {}, "Variant")
+        text += analysis.comparison_table(columns, list(mine), mine, {}, {}, "Variant")
         self.write("figure_4_10.md", text)
 
     def table_4_5(self) -> None:
@@ -421,7 +421,7 @@ class Experiment:
             mine = {s: {m: analysis.NOT_BUILT for m in metrics} for s in THRESHOLDS}
         text = self.heading(f"Table 4.5: CDC's heat-kernel threshold s on {label(thesis.THRESHOLD_SETTING)}")
         rows = {s: f"CDC s = {s:g}" for s in THRESHOLDS}
-        text += analysis.comparison_table(columns, list(THRESHOLDS), mine, thesis.TABLE_4_5, {}, rows, "Method")
+        text += analysis.comparison_table(columns, list(THRESHOLDS), mine, thesis.TABLE_4_5, rows, "Method")
         self.write("table_4_5.md", text)
 
 

@@ -32,7 +32,6 @@ def comparison_table(
     rows: Sequence[Any],
     ours: Mapping[Any, Mapping[Any, Any]],
     thesis: Mapping[Any, Mapping[Any, Any]],
-    column_labels: Mapping[Any, str],
     row_labels: Mapping[Any, str],
     row_header: str,
 ) -> str:
