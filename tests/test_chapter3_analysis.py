@@ -11,7 +11,6 @@ from experiments.chapter3 import analysis
 from experiments.chapter3 import thesis_numbers as tn
 from tests.thesis_text import parse_cell, printed_rows, thesis_lines
 
-
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

@@ -6,8 +6,8 @@ import json
 import jax
 import pytest
 
-from experiments.chapter3 import __main__ as chapter3
 from experiments import cells
+from experiments.chapter3 import __main__ as chapter3
 from experiments.chapter3 import budgets, communication
 
 

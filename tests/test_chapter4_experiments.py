@@ -2,18 +2,12 @@
 numbers stand next to the thesis's, a finished cell is not trained again, bad choices are
 refused with what is allowed, and the thesis's numbers are transcribed as printed.
 
-Until CDC is registered (it is being built on its own branch), a stand-in with its
-interface plays it: shared actors independent of N and a `networks.messages` that returns a
-"heat_kernel" [N, N]. Its variants (figure 4.10, table 4.5) need CDC's own settings, so the
-default suite runs those commands with CDC itself only; the settings are checked once CDC
-is there.
+CDC's variants (figure 4.10, table 4.5) would train a cell each, so the default suite runs
+those commands with CDC itself only and checks the variants' settings apart.
 """
 
-import dataclasses
 import json
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -21,44 +15,11 @@ from experiments import cells
 from experiments.chapter4 import __main__ as chapter4
 from experiments.chapter4 import analysis, budgets
 from experiments.chapter4 import thesis_numbers as thesis
-from marljax import algorithms, objectives
-from marljax.algorithms.common import Algorithm, Critic, memoryless
-from marljax.config import TrainConfig, derive
-from marljax.networks import AgentMLP
+from marljax.config import derive
 from marljax.sweep import config_seeds
 from tests.thesis_text import parse_cell, printed_rows, thesis_lines
 
 PNG = b"\x89PNG\r\n\x1a\n"
-
-
-def stand_in_cdc(obs_dim, action_size, config, settings):
-    """CDC's interface without CDC: one shared actor on each agent's own observation, MADDPG's
-    critics, and as "heat kernel" a softmax over the other agents of minus squared distances."""
-    actor = AgentMLP(config.actor_hidden, action_size, shared=True)
-    critic = Critic(config.critic_hidden, shared=False, sees_all=True)
-
-    def closeness(obs):
-        return -jnp.sum((obs[..., :, None, :] - obs[..., None, :, :]) ** 2, axis=-1)
-
-    def messages(params, obs, carry, masks, key=None, message_noise=0.0):
-        scores = closeness(obs)
-        heat = jax.nn.softmax(jnp.where(jnp.eye(obs.shape[-2], dtype=bool), -jnp.inf, scores), axis=-1)
-        return actor.apply(params, obs), carry, {"heat_kernel": heat, "edge_weights": jax.nn.sigmoid(scores)}
-
-    networks = memoryless(
-        actor_init=lambda key, obs: actor.init(key, obs),
-        actor_apply=lambda params, obs, masks: actor.apply(params, obs),
-        critic_init=lambda key, obs: critic.init(key, obs, action_size),
-        q=critic.q,
-        actor_per_agent=False,
-        critic_per_agent=True,
-    )
-    return dataclasses.replace(networks, messages=messages)
-
-
-STAND_IN = Algorithm(
-    "cdc", "a stand-in with CDC's interface", stand_in_cdc, objectives.DETERMINISTIC, agent_count_free=lambda c, s: True
-)
 SETTING = ("formation_control", 4)
 
 
@@ -68,8 +29,6 @@ def results(tmp_path_factory):
     4.3 (tested with 3 and 4 agents) and table 4.4 use in place of Pack Control and N = 10."""
     root = tmp_path_factory.mktemp("chapter4")
     with pytest.MonkeyPatch.context() as patch:
-        if not chapter4.built("cdc"):
-            patch.setitem(algorithms.ALGORITHMS, "cdc", STAND_IN)
         patch.setattr(chapter4, "ABLATIONS", {"": chapter4.ABLATIONS[""]})
         patch.setattr(chapter4, "THRESHOLDS", {thesis.DEFAULT_THRESHOLD: {}})
         patch.setattr(chapter4, "DEGREE_SETTINGS", (SETTING,))
@@ -132,8 +91,6 @@ def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
         raise AssertionError("trained again")
 
     monkeypatch.setattr(cells, "make_trainer", refuse)
-    if not chapter4.built("cdc"):
-        monkeypatch.setitem(algorithms.ALGORITHMS, "cdc", STAND_IN)
     (results / "table_4_1.md").unlink()
     chapter4.main("table-4-1", "smoke", envs=(SETTING[0],), algos=("ddpg", "cdc"), agents=(4,), results_dir=results.parent)
     assert (results / "table_4_1.md").exists()
@@ -142,18 +99,11 @@ def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
         cells.run_cell(results, "formation_control-4-ddpg", other, same_config=True)
 
 
-@pytest.mark.skipif(chapter4.built("cdc"), reason="CDC is built")
-def test_before_cdc_is_built_its_rows_say_so(tmp_path, capsys):
-    for command in ("table-4-1", "table-4-3", "table-4-4", "table-4-5", "figure-4-10"):
-        chapter4.main(command, "smoke", envs=(SETTING[0], "pack_control"), algos=("cdc",), agents=(4, 10), results_dir=tmp_path)
-    out = tmp_path / "smoke"
-    assert "| CDC | not built yet (-4.22 ± 1.46) | not built yet (11.82 ± 5.49) |" in (out / "table_4_1.md").read_text()
-    assert "| 4 | — (3.52 ± 1.67) | not built yet (1.09 ± 0.10) |" in (out / "table_4_3.md").read_text()
-    assert "| Formation Control N = 10 | not built yet (2.20 ± 1.70) |" in (out / "table_4_4.md").read_text()
-    assert "| CDC s = 0.01 | not built yet (-4.48 ± 1.62) |" in (out / "table_4_5.md").read_text()
-    assert "no figure" in (out / "figure_4_10.md").read_text() and not list((out / "cells").glob("*.msgpack"))
-    chapter4.main("table-4-4", "smoke", algos=("ddpg",), results_dir=tmp_path)
-    assert "table-4-4: cdc is not among --algos; skipped" in capsys.readouterr().out
+def test_cdc_s_commands_without_cdc_are_skipped(tmp_path, capsys):
+    for command in ("table-4-4", "figures-4-6-4-7", "figures-4-8-4-9", "figure-4-10", "table-4-5"):
+        chapter4.main(command, "smoke", algos=("ddpg",), results_dir=tmp_path)
+        assert f"{command}: cdc is not among --algos; skipped" in capsys.readouterr().out
+    assert json.loads((tmp_path / "smoke" / "cells" / "index.json").read_text()) == []  # nothing trained
 
 
 def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
@@ -185,7 +135,6 @@ def test_the_budgets_follow_section_4_3_2():
             derive(budget.config(*setting, "maddpg"))
 
 
-@pytest.mark.skipif(not hasattr(TrainConfig(), "cdc"), reason="CDC's settings are not in TrainConfig yet")
 def test_cdc_s_variants_are_valid_settings():
     config = budgets.get("smoke").config(*SETTING, "cdc")
     for _, changes in [*chapter4.ABLATIONS.values(), *((None, c) for c in chapter4.THRESHOLDS.values())]:
@@ -251,11 +200,8 @@ def test_transcription_matches_the_thesis_text():
 
 @pytest.mark.slow  # four more smoke cells: Pack Control's leaders, its scalable team, table 4.3's six teams
 def test_pack_control_s_tables_and_figures(tmp_path):
-    with pytest.MonkeyPatch.context() as patch:
-        if not chapter4.built("cdc"):
-            patch.setitem(algorithms.ALGORITHMS, "cdc", STAND_IN)
-        for command in ("table-4-1", "table-4-3", "table-4-4", "figures-4-6-4-7", "figures-4-8-4-9"):
-            chapter4.main(command, "smoke", envs=("pack_control",), algos=("ddpg", "cdc"), results_dir=tmp_path)
+    for command in ("table-4-1", "table-4-3", "table-4-4", "figures-4-6-4-7", "figures-4-8-4-9"):
+        chapter4.main(command, "smoke", envs=("pack_control",), algos=("ddpg", "cdc"), results_dir=tmp_path)
     out = tmp_path / "smoke"
     table = (out / "table_4_3.md").read_text()
     assert all(f"| {n} | " in table for n in range(3, 9)) and "(6.49 ± 2.17)" in table

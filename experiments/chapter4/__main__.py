@@ -38,8 +38,8 @@ from marljax.train import make_trainer
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter4"
 
 #: Ours, in table 4.1's order; TarMAC, When2Com, ST-MARL and IS join as they are built (their
-#: names in `thesis.THESIS_ALGORITHMS`). An algorithm here but not registered in
-#: `marljax.algorithms` yet (CDC, until it lands) is a row marked "not built yet".
+#: names in `thesis.THESIS_ALGORITHMS`). A thesis algorithm not here, or here but not
+#: registered in `marljax.algorithms` yet, is a row of table 4.1 marked "not built yet".
 ALGORITHMS: tuple[str, ...] = ("ddpg", "maddpg", "commnet", "maac", "cdc")
 ENVS: tuple[str, ...] = tuple(thesis.ENV_LABELS)
 TEST_AGENTS: tuple[int, ...] = tuple(thesis.TABLE_4_3)  # table 4.3's 3 to 8
@@ -70,7 +70,7 @@ THRESHOLDS: dict[float, dict] = {s: {} if s == thesis.DEFAULT_THRESHOLD else {"h
 
 
 def built(algo: str) -> bool:
-    """Whether the algorithm is registered in marljax (CDC, TarMAC, ... join as they land)."""
+    """Whether the algorithm is registered in marljax (TarMAC, When2Com, ... join as they land)."""
     return algo in algorithms.ALGORITHMS
 
 
@@ -239,12 +239,7 @@ class Experiment:
         for algo in ("ddpg", "cdc"):
             if algo not in self.algos:
                 continue
-            record = self.cell(trained, algo)
-            if record is None:
-                for n in tested:
-                    mine[n][algo] = analysis.NOT_BUILT
-                continue
-            config, actors = cells.load_actors(self.out, record, "best")
+            config, actors = cells.load_actors(self.out, self.cell(trained, algo), "best")
             for n in tested:
                 per_episode = self.other_team(config, actors, n)
                 distance = np.asarray(per_episode["distance"], dtype=float)
@@ -274,13 +269,10 @@ class Experiment:
         return evaluate_seeds(other, jax.tree.map(lambda x: x[:, roles], actors))
 
     # --- CDC's communication (table 4.4, figures 4.6-4.9) ----------------------------------------------
-    def cdc_episodes(self, setting: tuple[str, int], n_episodes: int, seeds: int | None = None) -> list[dict] | None:
+    def cdc_episodes(self, setting: tuple[str, int], n_episodes: int, seeds: int | None = None) -> list[dict]:
         """CDC's best model's test episodes on `setting` through `networks.messages`, one dict
-        per seed (`play_messages`, from the keys of the seed's test episodes); None before CDC is built."""
-        record = self.cell(setting, "cdc")
-        if record is None:
-            return None
-        config, actors = cells.load_actors(self.out, record, "best")
+        per seed (`play_messages`, from the keys of the seed's test episodes)."""
+        config, actors = cells.load_actors(self.out, self.cell(setting, "cdc"), "best")
         trainer = make_trainer(config)
         keys = evaluation_keys(config.seed, config.seeds, config.seed_stride)
         return [
@@ -294,12 +286,8 @@ class Experiment:
             return
         mine: dict[tuple[str, int], dict[str, Any]] = {}
         for setting in settings:
-            played = self.cdc_episodes(setting, self.budget.test_episodes)
-            if played is None:
-                mine[setting] = {"first": analysis.NOT_BUILT, "last": analysis.NOT_BUILT}
-                continue
             firsts, lasts = [], []
-            for episodes in played:
+            for episodes in self.cdc_episodes(setting, self.budget.test_episodes):
                 degree = analysis.degrees(episodes["messages"]["heat_kernel"], 1.0 / setting[1])  # [E, T, N]
                 first, last = analysis.first_and_last(degree, episodes["running"])
                 firsts.append(first)
@@ -324,10 +312,7 @@ class Experiment:
         """One test episode of the first seed's best CDC model per setting: positions, weights."""
         rows = {}
         for setting in self.selected(settings):
-            played = self.cdc_episodes(setting, 1, seeds=1)
-            if played is None:
-                continue
-            episode = played[0]
+            episode = self.cdc_episodes(setting, 1, seeds=1)[0]
             length = int(episode["running"][0].sum())
             # The positions the agents observed at each step: the reset's, then each step's result.
             agents = np.concatenate([episode["initial_state"].agent_pos[0][None], episode["state"].agent_pos[0]])[:length]
@@ -353,8 +338,6 @@ class Experiment:
                 analysis.graph_figure(path, rows, title)
                 steps = "; ".join(f"{name}: t = {', '.join(map(str, row['steps']))}" for name, row in rows.items())
                 text += f"- `{path.name}`: {steps}\n"
-        if not built("cdc"):
-            text += f"\nCDC is {analysis.NOT_BUILT}: no figure.\n"
         text += (
             "\nThe first seed's best model plays its first test episode; each panel shows the positions at step t, the"
             " paths so far, landmarks black, agents blue, leaders red, and a line between two agents of width"
@@ -376,8 +359,6 @@ class Experiment:
                 for name, centrality in centralities.items():
                     text += f"| {name} | {', '.join(f'{c:.3f}' for c in centrality)} |\n"
                 text += "\n"
-        if not built("cdc"):
-            text += f"CDC is {analysis.NOT_BUILT}: no figure.\n\n"
         text += (
             "H = the mean of H*^t over the steps of the episode of figures 4.6 and 4.7 (section 4.5); node size and"
             " colour: networkx's eigenvector centrality of the graph of the pairs' weights (H_uv + H_vu) / 2. In Pack"
@@ -388,8 +369,6 @@ class Experiment:
     # --- figure 4.10 and table 4.5 ------------------------------------------------------------
     def cdc_variants(self, variants: dict[Any, tuple[str, dict]], tag: Any) -> dict[Any, dict]:
         """The records of CDC's variants on table 4.5's setting (Formation Control N = 4)."""
-        if not built("cdc"):
-            return {}
         return {key: self.cell(thesis.THRESHOLD_SETTING, "cdc", tag(key), **changes) for key, (_, changes) in variants.items()}
 
     def figure_4_10(self) -> None:
@@ -397,9 +376,6 @@ class Experiment:
             return
         records = self.cdc_variants(ABLATIONS, lambda key: key)
         text = self.heading(f"Figure 4.10: CDC's variants on {label(thesis.THRESHOLD_SETTING)}")
-        if not records:
-            self.write("figure_4_10.md", text + f"CDC is {analysis.NOT_BUILT}: no figure.\n")
-            return
         panels = {label(thesis.THRESHOLD_SETTING): {ABLATIONS[key][0]: curve(r) for key, r in records.items()}}
         analysis.learning_curves(self.out / "figure_4_10.png", panels, f"Figure 4.10 ({self.budget.name})", columns=1)
         metrics = thesis.ENV_METRICS[thesis.THRESHOLD_SETTING[0]]
@@ -417,8 +393,6 @@ class Experiment:
         metrics = thesis.ENV_METRICS[thesis.THRESHOLD_SETTING[0]]
         columns = [(m, thesis.METRIC_LABELS[m]) for m in metrics]
         mine = {s: ours(r, metrics) for s, r in records.items()}
-        if not records:
-            mine = {s: {m: analysis.NOT_BUILT for m in metrics} for s in THRESHOLDS}
         text = self.heading(f"Table 4.5: CDC's heat-kernel threshold s on {label(thesis.THRESHOLD_SETTING)}")
         rows = {s: f"CDC s = {s:g}" for s in THRESHOLDS}
         text += analysis.comparison_table(columns, list(THRESHOLDS), mine, thesis.TABLE_4_5, rows, "Method")

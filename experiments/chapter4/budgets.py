@@ -33,7 +33,7 @@ _THESIS_NETWORKS = {"actor_hidden": (64, 64), "critic_hidden": (64, 64)}
 _TINY_NETWORKS = {"actor_hidden": (16,), "critic_hidden": (16,), "attention_heads": 2}
 #: Settings of one algorithm's own group, applied to its cells only (and only where the
 #: algorithm is built: the group exists once it is).
-_TINY_ALGORITHM_SETTINGS = {"cdc": {"message_size": 8, "grid_points": 20}}
+_TINY_ALGORITHM_SETTINGS = {"cdc": {"message_size": 8, "grid_points": 20, "cdc_hidden": (16,), "lstm_size": 16}}
 
 
 @dataclasses.dataclass(frozen=True)

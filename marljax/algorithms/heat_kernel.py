@@ -95,9 +95,13 @@ def relative_change(h: jax.Array, h_next: jax.Array) -> jax.Array:
 
 def first_stable(grid: jax.Array, threshold: float) -> tuple[jax.Array, jax.Array]:
     """Eq. 4.5 on H(p_1..p_P) `[..., P, N, N]`: (k^ `[..., N, N]` int32, the first grid index
-    whose relative change to the next point is below `threshold`; `stable`, whether any is)."""
+    whose relative change to the next point is below `threshold`; `stable`, whether any is).
+    One reduction over the grid (a sentinel that always passes marks "none"), so that XLA
+    fuses the grid into it instead of computing it once per reduction."""
     passes = relative_change(grid[..., :-1, :, :], grid[..., 1:, :, :]) < threshold
-    return jnp.argmax(passes, axis=-3).astype(jnp.int32) + 1, jnp.any(passes, axis=-3)
+    sentinel = jnp.ones_like(passes[..., :1, :, :])
+    first = jnp.argmax(jnp.concatenate([passes, sentinel], axis=-3), axis=-3).astype(jnp.int32)
+    return first + 1, first < passes.shape[-3]
 
 
 def critical_index(
@@ -145,7 +149,8 @@ def _spectral_stable_kernel_jvp(grid_step, grid_points, threshold, primals, tang
     value, (eigenvalues, vectors, times, stable) = _spectral_parts(laplacian, grid_step, grid_points, threshold)
     rotated = jnp.einsum("...ai,...ab,...bj->...ij", vectors, d_laplacian, vectors)  # Phi^T dL Phi
     differences = _divided_differences(eigenvalues[..., None, None, :], times)  # [..., u, v, i, j]
-    tangent = jnp.einsum("...ui,...vj,...uvij,...ij->...uv", vectors, vectors, differences, rotated)
+    weighted = differences * rotated[..., None, None, :, :]  # [..., u, v, i, j]
+    tangent = jnp.einsum("...vj,...uvj->...uv", vectors, jnp.einsum("...ui,...uvij->...uvj", vectors, weighted))
     return value, jnp.where(stable, tangent, 0.0)
 
 
