@@ -140,21 +140,24 @@ def test_bad_settings_are_refused_with_what_is_allowed():
 
 # --- training -------------------------------------------------------------------------------
 def test_parameters_trained_with_4_agents_run_with_3_to_8():
+    """The ends of the range (each team size compiles its own evaluation); the slow chapter 4
+    test of table 4.3 runs CDC trained with 4 with every size from 3 to 8."""
     config = TrainConfig(
         env="formation_control", algo="cdc", n_agents=4, total_steps=1_500, learning_starts=500, eval_every=1_000
     ).replace(buffer_size=2_000, batch_size=32, eval_episodes=2, cdc_hidden=(8,), message_size=4, lstm_size=8)
     trainer = make_trainer(config)
     assert trainer.learner.algorithm.agent_count_free(config, config.settings())
     state, _ = jax.jit(trainer.train)(jax.random.key(0))
-    for n in range(3, 9):
+    for n in (3, 8):
         env = envs.make("formation_control", n_agents=n)
         metrics = jax.jit(lambda actor, key, env=env: trainer.evaluate(actor, key, 2, env=env))(state.actor, jax.random.key(n))
         assert metrics["return"].shape == (2,) and np.all(np.isfinite(metrics["return"])), n
 
 
 # 4,000 episodes of 50 steps, section 4.3.2's networks and rates, minibatches of 128: about 6
-# minutes here (the greedy return left the untrained -82 between 60,000 and 80,000 frames and
-# was -20.9 at the end, against random -43.5 and scripted -4.1).
+# minutes here. Measured once with the "eigh" heat kernel (equal values, other rounding): the
+# greedy return left the untrained -82 between 60,000 and 80,000 frames and was -20.9 at the
+# end, against random -43.5 and scripted -4.1.
 LEARNING = TrainConfig(
     env="formation_control",
     algo="cdc",

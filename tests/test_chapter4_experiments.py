@@ -43,6 +43,7 @@ def best(record, metric):
     return f"{cell['mean']:.2f} ± {cell['std']:.2f}"
 
 
+@pytest.mark.slow  # the smoke cells of every command (about 2 minutes): make test-slow
 def test_every_command_writes_its_results(results):
     names = {p.name for p in results.iterdir()}
     expected = {"table_4_1.md", "figures_4_4_4_5.md", "table_4_3.md", "table_4_4.md", "figures_4_6_4_7.md"}
@@ -53,6 +54,7 @@ def test_every_command_writes_its_results(results):
     assert json.loads((results / "cells" / "index.json").read_text()) == ["formation_control-4-cdc", "formation_control-4-ddpg"]
 
 
+@pytest.mark.slow  # the smoke cells of every command (about 2 minutes): make test-slow
 def test_table_4_1_reports_the_best_model_beside_the_thesis(results):
     record = json.loads((results / "cells" / "formation_control-4-ddpg.json").read_text())
     assert record["seeds"] == [1, 2001] and record["episodes_per_seed"] == budgets.get("smoke").test_episodes
@@ -66,6 +68,7 @@ def test_table_4_1_reports_the_best_model_beside_the_thesis(results):
     assert f"| Formation Control N = 4 | DDPG | {best(record, 'return')} | {final['mean']:.2f} ± {final['std']:.2f} |" in table
 
 
+@pytest.mark.slow  # the smoke cells of every command (about 2 minutes): make test-slow
 def test_table_4_3_runs_the_trained_actors_with_other_teams(results):
     table = (results / "table_4_3.md").read_text()
     ddpg = json.loads((results / "cells" / "formation_control-4-ddpg.json").read_text())
@@ -75,6 +78,7 @@ def test_table_4_3_runs_the_trained_actors_with_other_teams(results):
     assert "| 3 | " in table and "| 5 | " not in table
 
 
+@pytest.mark.slow  # the smoke cells of every command (about 2 minutes): make test-slow
 def test_the_communication_analyses_read_cdc_s_heat_kernel(results):
     degrees = (results / "table_4_4.md").read_text()
     assert "| Formation Control N = 4 | " in degrees and "exceeds 1/N" in degrees
@@ -86,6 +90,7 @@ def test_the_communication_analyses_read_cdc_s_heat_kernel(results):
     assert "| CDC s = 0.05 | " in (results / "table_4_5.md").read_text()
 
 
+@pytest.mark.slow  # the smoke cells of every command (about 2 minutes): make test-slow
 def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("trained again")

@@ -45,10 +45,11 @@ Decisions where the thesis is silent (settings of `CDCSettings`):
 - **The done mask**: the thesis writes y = r + gamma Q' with no mask. A success step of
   Formation and Line ends the episode (a true terminal state), so the learner does not
   bootstrap through it, as for every algorithm; reaching the step limit is not terminal.
-- **The heat kernel's route** (`heat_kernel_method`): "eigh" (default) reads the grid from
-  the eigen-form (eq. 4.4) with a stable gradient; "expm" is one
-  `jax.scipy.linalg.expm` and matrix powers. Both equal `scipy.linalg.expm` (tested);
-  "eigh" is several times faster on the CPU (benchmarks/results/cdc.md).
+- **The heat kernel's route** (`heat_kernel_method`): "taylor" (default), powers of one
+  step kernel E = expm(-dp L^) summed as a fixed Taylor series; "expm", the same with
+  `jax.scipy.linalg.expm` (directed graphs too); "eigh", the eigen-form (eq. 4.4) with the
+  Daleckii-Krein derivative. All three equal `scipy.linalg.expm` (tested); `heat_kernel.py`
+  says why "eigh" is not the default (XLA's CPU runtime wedged on it in training).
 
 Ablations of section 4.6 (figure 4.10), as settings of the same algorithm:
 - `aggregation`: "heat_kernel" (CDC); "softmax", H*_uv replaced by softmax_v of
@@ -94,8 +95,8 @@ class CDCSettings:
     """CDC: the step of the diffusion-time grid p_k = k grid_step."""
     grid_points: int = 300
     """CDC: the grid's number of points P."""
-    heat_kernel_method: Literal["eigh", "expm"] = "eigh"
-    """CDC: the heat kernel from the eigen-form, or from one expm and its powers (equal values)."""
+    heat_kernel_method: Literal["taylor", "expm", "eigh"] = "taylor"
+    """CDC: the heat kernel by powers of a step kernel (a Taylor series, or expm), or the eigen-form (equal values)."""
     symmetric: bool = True
     """CDC: c_uv = c_vu (the mean over both orders), so that the graph is undirected."""
     self_pairs: bool = True
@@ -122,7 +123,7 @@ class CDCSettings:
             raise ValueError(f"heat_threshold must be > 0, got {self.heat_threshold}")
         if not self.cdc_hidden or any(not is_integer(h) or h < 1 for h in self.cdc_hidden):
             raise ValueError(f"cdc_hidden must be a non-empty tuple of positive layer sizes, got {self.cdc_hidden!r}")
-        if not self.symmetric and self.aggregation == "heat_kernel" and self.heat_kernel_method == "eigh":
+        if not self.symmetric and self.aggregation == "heat_kernel" and self.heat_kernel_method != "expm":
             raise ValueError("symmetric=False makes a directed graph: its heat kernel needs heat_kernel_method='expm'")
 
 

@@ -12,23 +12,31 @@ p^(u, v) at which the heat transfer has become stable (eq. 4.5),
 the first such grid point (k = 1..P-1: both points on the grid); H*_uv = H(p^(u, v))_uv,
 and H*_uv = 0 where no grid point is stable (the pair does not communicate).
 
-Two routes, equal in value (each pinned to `scipy.linalg.expm` in tests/test_heat_kernel.py):
-- **"expm"**: on a uniform grid H(p_k) = E^k with E = H(dp) = expm(-dp L^), so one
-  `jax.scipy.linalg.expm` (Pade) gives the whole grid by multiplication (doubling: log2 P
-  batched products). The value at each pair's own k^ is recomputed by binary powers (E, E^2,
+Three routes, equal in value (each pinned to `scipy.linalg.expm` in tests/test_heat_kernel.py):
+- **"taylor"** (CDC's default) and **"expm"**: on a uniform grid H(p_k) = E^k with
+  E = H(dp) = expm(-dp L^), so one step kernel gives the whole grid by multiplication
+  (doubling: log2 P batched products). E is `jax.scipy.linalg.expm` ("expm", which takes
+  directed graphs too) or a Taylor series of fixed order after a fixed scaling, exact to
+  float precision because a symmetric graph's L^ has its eigenvalues in [0, 2]
+  (`step_kernel`). The value at each pair's own k^ is recomputed by binary powers (E, E^2,
   E^4, ... then one matrix-vector product per set bit of k^, `kernel_at`), so that its
-  gradient runs through `expm` and products only. It takes directed graphs too.
-- **"eigh"** (CDC's default): one `eigh` of the symmetric L^ gives the grid by eq. 4.4 and
-  the values at k^; their derivative is the Daleckii-Krein formula (`spectral_stable_kernel`),
-  which is continuous through repeated eigenvalues. Autodiff through `eigh` would divide by
-  eigenvalue gaps, which vanish on symmetric configurations (equal distances between
-  agents); this does not. On the CPU it is several times faster than "expm"
-  (benchmarks/results/cdc.md).
+  gradient runs through E and products only.
+- **"eigh"**: one `eigh` of the symmetric L^ gives the grid by eq. 4.4 and the values at k^;
+  their derivative is the Daleckii-Krein formula (`spectral_stable_kernel`), continuous
+  through repeated eigenvalues (autodiff through `eigh` would divide by eigenvalue gaps,
+  which vanish on symmetric configurations such as equal distances between agents).
 The critical times are piecewise constant in the weights: the search carries no gradient,
-only H at p^ does (to the edge weights, hence to eq. 4.1-4.2's networks). The search reads
-the whole grid at once (`first_stable`): a loop that stops once every pair has found its
-point touches fewer points, but XLA's CPU runtime deadlocked on that `lax.while_loop`
-within an update round on this project's 2-core machine (reproduced, not diagnosed).
+only H at p^ does (to the edge weights, hence to eq. 4.1-4.2's networks).
+
+Why "taylor" is the default: inside a training loop with minibatches of 1,024 graphs, XLA's
+CPU runtime (jaxlib 0.10.2) wedged on this project's 2-core machine, every worker of its
+thread pool waiting and the program never finishing, when the program held LAPACK's `eigh`
+(and, earlier, a `lax.while_loop` that stopped the search once every pair had found its
+point: hence the whole grid is read at once, `first_stable`). It was reproduced three
+times with "eigh" and never with "taylor" or "expm"; `--xla_cpu_multi_thread_eigen=false`
+did not prevent it. "taylor" has no custom call and no run-time branch, and is faster than
+`jax.scipy.linalg.expm`, whose batched form evaluates every Pade branch and 16 conditional
+squarings per matrix (benchmarks/results/cdc.md).
 
 Degrees are floored at `DEGREE_FLOOR` before D^-1/2, so that an isolated node (an inactive
 agent, all of its weights zero) gives a zero row of L^ rather than a division by zero. Its
@@ -45,7 +53,8 @@ import jax.numpy as jnp
 from jax.scipy.linalg import expm
 
 DEGREE_FLOOR = 1e-6
-METHODS = ("eigh", "expm")
+METHODS = ("taylor", "expm", "eigh")
+TAYLOR_ORDER, TAYLOR_NORM = 12, 0.25  # the series' terms, and the norm it is summed at (scaling and squaring)
 
 
 def normalised_laplacian(weights: jax.Array) -> jax.Array:
@@ -56,9 +65,24 @@ def normalised_laplacian(weights: jax.Array) -> jax.Array:
     return inv_sqrt[..., :, None] * laplacian * inv_sqrt[..., None, :]
 
 
-def step_kernel(laplacian: jax.Array, grid_step: float) -> jax.Array:
-    """E = H(dp) = expm(-dp L^) (eq. 4.9 at the grid step), `[..., N, N]`."""
-    return expm(-grid_step * laplacian)
+def step_kernel(laplacian: jax.Array, grid_step: float, method: str = "expm") -> jax.Array:
+    """E = H(dp) = expm(-dp L^) (eq. 4.9 at the grid step), `[..., N, N]`: "expm",
+    `jax.scipy.linalg.expm` (Pade, its scaling chosen from the matrix at run time); "taylor",
+    the series to order 12 after a scaling fixed in advance, which the normalised Laplacian of
+    a symmetric graph allows (its eigenvalues lie in [0, 2], so ||dp L^|| <= 2 dp): the
+    remainder is below 1e-17 of the norm, and the whole is a fixed chain of matrix products,
+    without the run-time branches and custom calls of `expm`."""
+    if method == "expm":
+        return expm(-grid_step * laplacian)
+    squarings = max(0, math.ceil(math.log2(2.0 * grid_step / TAYLOR_NORM)))
+    scaled = -grid_step / 2**squarings * laplacian
+    eye = jnp.eye(laplacian.shape[-1], dtype=laplacian.dtype)
+    kernel = eye
+    for k in range(TAYLOR_ORDER, 0, -1):  # Horner: I + A (I + A/2 (... (I + A/m)))
+        kernel = eye + (scaled @ kernel) / k
+    for _ in range(squarings):
+        kernel = kernel @ kernel
+    return kernel
 
 
 def _powers(kernel: jax.Array, count: int) -> jax.Array:
@@ -78,9 +102,9 @@ def spectral_grid(eigenvalues: jax.Array, vectors: jax.Array, grid_step: float, 
 
 
 def heat_kernel_grid(laplacian: jax.Array, grid_step: float, grid_points: int, method: str = "expm") -> jax.Array:
-    """H(p_k) for k = 1..P `[..., P, N, N]` by either route."""
-    if method == "expm":
-        return _powers(step_kernel(laplacian, grid_step), grid_points)
+    """H(p_k) for k = 1..P `[..., P, N, N]` by any route."""
+    if method in ("taylor", "expm"):
+        return _powers(step_kernel(laplacian, grid_step, method), grid_points)
     if method == "eigh":
         return spectral_grid(*jnp.linalg.eigh(laplacian), grid_step, grid_points)
     raise ValueError(f"unknown heat kernel method {method!r}; allowed: {', '.join(map(repr, METHODS))}")
@@ -105,7 +129,7 @@ def first_stable(grid: jax.Array, threshold: float) -> tuple[jax.Array, jax.Arra
 
 
 def critical_index(
-    laplacian: jax.Array, grid_step: float, grid_points: int, threshold: float, method: str = "eigh"
+    laplacian: jax.Array, grid_step: float, grid_points: int, threshold: float, method: str = "taylor"
 ) -> tuple[jax.Array, jax.Array]:
     """Eq. 4.5's search, without gradient: (k^ `[..., N, N]`, the grid index of p^; `stable`)."""
     grid = heat_kernel_grid(jax.lax.stop_gradient(laplacian), grid_step, grid_points, method)
@@ -155,12 +179,12 @@ def _spectral_stable_kernel_jvp(grid_step, grid_points, threshold, primals, tang
 
 
 # --- H* with its gradient: powers of one expm (any graph) -------------------------------------
-def kernel_at(laplacian: jax.Array, index: jax.Array, grid_step: float, grid_points: int) -> jax.Array:
+def kernel_at(laplacian: jax.Array, index: jax.Array, grid_step: float, grid_points: int, method: str = "expm") -> jax.Array:
     """H(p_k)_uv = (E^k)_uv for each pair's own grid index k = `index[..., u, v]` (in 0..P),
     `[..., N, N]`: binary powers of E = expm(-dp L^), so that the gradient runs through
     `expm` and matrix products only."""
     n = laplacian.shape[-1]
-    squares = [step_kernel(laplacian, grid_step)]  # E^(2^b)
+    squares = [step_kernel(laplacian, grid_step, method)]  # E^(2^b)
     for _ in range(max(math.ceil(math.log2(grid_points + 1)), 1) - 1):
         squares.append(squares[-1] @ squares[-1])
     # One vector per pair: column v of E^k is E^k e_v, and its row u the entry.
@@ -172,14 +196,13 @@ def kernel_at(laplacian: jax.Array, index: jax.Array, grid_step: float, grid_poi
 
 
 def stable_heat_kernel(
-    weights: jax.Array, grid_step: float, grid_points: int, threshold: float, method: str = "eigh"
+    weights: jax.Array, grid_step: float, grid_points: int, threshold: float, method: str = "taylor"
 ) -> jax.Array:
     """Eq. 4.5: H*_uv = H(p^(u, v))_uv where a grid point is stable, else 0; `[..., N, N]`
-    from edge weights S `[..., N, N]` (eq. 4.2), differentiable in S. "eigh" (the eigen-form,
-    one `eigh`) needs a symmetric S; "expm" (one `jax.scipy.linalg.expm`, then products)
-    takes any."""
+    from edge weights S `[..., N, N]` (eq. 4.2), differentiable in S. "taylor" and "eigh" need
+    a symmetric S; "expm" (one `jax.scipy.linalg.expm`, then products) takes any."""
     laplacian = normalised_laplacian(weights)
     if method == "eigh":
         return spectral_stable_kernel(laplacian, grid_step, grid_points, threshold)
     index, stable = critical_index(laplacian, grid_step, grid_points, threshold, method)
-    return jnp.where(stable, kernel_at(laplacian, index, grid_step, grid_points), 0.0)
+    return jnp.where(stable, kernel_at(laplacian, index, grid_step, grid_points, method), 0.0)
