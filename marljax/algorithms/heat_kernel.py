@@ -36,7 +36,8 @@ point: hence the whole grid is read at once, `first_stable`). It was reproduced 
 times with "eigh" and never with "taylor" or "expm"; `--xla_cpu_multi_thread_eigen=false`
 did not prevent it. "taylor" has no custom call and no run-time branch, and is faster than
 `jax.scipy.linalg.expm`, whose batched form evaluates every Pade branch and 16 conditional
-squarings per matrix (benchmarks/results/cdc.md).
+squarings per matrix (timed by benchmarks/cdc_throughput.py: at B = 1,024, N = 4 one batched
+`expm` took 47-65 ms here, 180 ms with its gradient, measured while other jobs ran).
 
 Degrees are floored at `DEGREE_FLOOR` before D^-1/2, so that an isolated node (an inactive
 agent, all of its weights zero) gives a zero row of L^ rather than a division by zero. Its
