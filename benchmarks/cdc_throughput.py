@@ -107,7 +107,7 @@ def grid_routes() -> dict:
 
         def h_star(weights):
             grid = grid_of(hk.normalised_laplacian(weights))
-            index, stable = hk.first_stable(jax.lax.stop_gradient(grid), THRESHOLD)
+            index, stable = hk.first_stable_on(jax.lax.stop_gradient(grid), THRESHOLD)
             picked = jnp.take_along_axis(grid, (index - 1)[..., None, :, :], axis=-3)[..., 0, :, :]
             return jnp.where(stable, picked, 0.0)
 
@@ -138,6 +138,16 @@ def reference_h_star(weights: np.ndarray) -> np.ndarray:
     return np.where(passes.any(0), np.take_along_axis(grid[:-1], index[None], 0)[0], 0.0)
 
 
+def timed(fn, *args) -> float:
+    """Best of 5 calls after the compiling one, or that one call again where it took over 2 s
+    (an `expm` per grid point with its gradient takes about 10 s)."""
+    start = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    if time.perf_counter() - start > 2.0:
+        return best_time(fn, *args, repeats=1)
+    return best_time(fn, *args, repeats=5)
+
+
 def grid_table(n_agents: int) -> list[str]:
     weights = random_graphs(n_agents)
     reference = np.stack([reference_h_star(np.asarray(w, np.float64)) for w in weights[:8]])
@@ -148,9 +158,9 @@ def grid_table(n_agents: int) -> list[str]:
     ]
     degenerate = jnp.full((1, n_agents, n_agents), 0.5)  # every weight equal: repeated eigenvalues
     for name, (grid, h_star) in grid_routes().items():
-        forward = best_time(jax.jit(grid), weights, repeats=5)
+        forward = timed(jax.jit(grid), weights)
         value_and_grad = jax.jit(jax.value_and_grad(lambda w, f=h_star: jnp.sum(jnp.sin(3.0 * f(w)))))
-        both = best_time(value_and_grad, weights, repeats=5)
+        both = timed(value_and_grad, weights)
         error = float(np.abs(np.asarray(jax.jit(h_star)(weights[:8])) - reference).max())
         finite = bool(jnp.all(jnp.isfinite(value_and_grad(degenerate)[1])))
         lines.append(f"| {name} | {forward * 1e3:,.1f} | {both * 1e3:,.1f} | {error:.1e} | {'yes' if finite else 'no'} |")
@@ -191,6 +201,14 @@ def main() -> None:
             f" {share:.0%} |"
         )
         print(lines[-1], flush=True)
+        if n == 4:
+            rate_at_4, share_at_4 = cdc, share
+    lines += [
+        "",
+        f"At {rate_at_4:,.0f} frames/s one thesis-schedule CDC run on Formation with 4 agents (2.5 million frames) would"
+        f" take about {2_500_000 / rate_at_4 / 60:.0f} minutes here (extrapolated from the period above, not run;"
+        f" `--full-run` runs it), against the target of 10 minutes; the heat kernel is {share_at_4:.0%} of an update round.",
+    ]
     lines += ["", "## The heat kernel's routes", ""]
     with jax.enable_x64(False):
         lines += grid_table(4)

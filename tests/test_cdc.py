@@ -139,12 +139,13 @@ def test_bad_settings_are_refused_with_what_is_allowed():
 
 
 # --- training -------------------------------------------------------------------------------
+@pytest.mark.slow  # make test has CDC trained at 3 run at 6 (tests/test_conformance.py)
 def test_parameters_trained_with_4_agents_run_with_3_to_8():
     """The ends of the range (each team size compiles its own evaluation); the slow chapter 4
     test of table 4.3 runs CDC trained with 4 with every size from 3 to 8."""
     config = TrainConfig(
         env="formation_control", algo="cdc", n_agents=4, total_steps=1_500, learning_starts=500, eval_every=1_000
-    ).replace(buffer_size=2_000, batch_size=32, eval_episodes=2, cdc_hidden=(8,), message_size=4, lstm_size=8)
+    ).replace(buffer_size=2_000, batch_size=32, eval_episodes=2, cdc_hidden=(8,), message_size=4, lstm_size=8, grid_points=20)
     trainer = make_trainer(config)
     assert trainer.learner.algorithm.agent_count_free(config, config.settings())
     state, _ = jax.jit(trainer.train)(jax.random.key(0))

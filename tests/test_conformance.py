@@ -17,7 +17,7 @@ TINY = (
     conftest.TINY.replace(n_agents=3, total_steps=900, learning_starts=300, eval_every=600, buffer_size=1_000)
     .replace(batch_size=16, eval_episodes=2, episode_length=10, actor_hidden=(8,), critic_hidden=(8,), encoder_hidden=(8,))
     .replace(embedding_size=4, context_size=4, memory_size=4, action_hidden=(8,), attention_heads=2)
-    .replace(cdc_hidden=(8,), message_size=4, lstm_size=8)  # CDC's
+    .replace(cdc_hidden=(8,), message_size=4, lstm_size=8, grid_points=20)  # CDC's
 )
 
 

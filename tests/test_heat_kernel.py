@@ -13,6 +13,19 @@ from marljax.algorithms import heat_kernel as hk
 METHODS = hk.METHODS
 
 
+def jitted(fn, static_argnums):
+    """`fn` jitted once per shape and route: eagerly, each of the written-out products' small
+    operations is dispatched, and compiled, on its own (2 to 3 times slower here). "expm" stays
+    eager: its jitted program (every Pade branch) compiles slower than it runs."""
+    compiled = jax.jit(fn, static_argnums=static_argnums)
+    return lambda *args: (fn if "expm" in args else compiled)(*args)
+
+
+stable_heat_kernel = jitted(hk.stable_heat_kernel, (1, 2, 3, 4))
+critical_index = jitted(hk.critical_index, (1, 2, 3, 4))
+heat_kernel_grid = jax.jit(hk.heat_kernel_grid, static_argnums=(1, 2, 3))
+
+
 def random_weights(rng: np.random.Generator, n: int, symmetric: bool = True) -> np.ndarray:
     """Sigmoid edge weights, as eq. 4.2 makes them."""
     logits = rng.uniform(-4, 4, (n, n))
@@ -50,13 +63,18 @@ def test_laplacian_and_the_grid_against_scipy_expm():
             weights = random_weights(rng, n)
             laplacian = np.asarray(hk.normalised_laplacian(jnp.asarray(weights)))
             np.testing.assert_allclose(laplacian, reference_laplacian(weights), atol=1e-14)
-            grid = np.asarray(hk.heat_kernel_grid(jnp.asarray(laplacian), 0.05, 40))
+            grid = np.asarray(heat_kernel_grid(jnp.asarray(laplacian), 0.05, 40))
             for k in (1, 7, 40):
                 np.testing.assert_allclose(grid[k - 1], scipy.linalg.expm(-0.05 * k * laplacian), atol=1e-12)
 
 
-@pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("grid_step", [0.05, 1.0])
+# "expm" shares everything but its step kernel with "taylor": its slower cases run in make test-slow.
+SLOW_EXPM = pytest.param("expm", marks=pytest.mark.slow)
+PLAIN_LOOP_CASES = [(m, step) for m in ("taylor", "eigh") for step in (0.05, 1.0)]
+PLAIN_LOOP_CASES += [pytest.param("expm", step, marks=pytest.mark.slow) for step in (0.05, 1.0)]
+
+
+@pytest.mark.parametrize("method, grid_step", PLAIN_LOOP_CASES)
 def test_stable_kernel_matches_a_plain_loop_over_scipy(method, grid_step):
     rng = np.random.default_rng(1)
     with jax.enable_x64(True):
@@ -64,10 +82,10 @@ def test_stable_kernel_matches_a_plain_loop_over_scipy(method, grid_step):
             weights = random_weights(rng, n)
             expected, expected_index = reference_stable(weights, grid_step, 300, 0.05)
             laplacian = hk.normalised_laplacian(jnp.asarray(weights))
-            index, stable = hk.critical_index(laplacian, grid_step, 300, 0.05, method)
+            index, stable = critical_index(laplacian, grid_step, 300, 0.05, method)
             np.testing.assert_array_equal(np.asarray(index), expected_index)
             assert bool(jnp.all(stable))  # dense sigmoid graphs always settle (comm-methods.md 1.3)
-            value = hk.stable_heat_kernel(jnp.asarray(weights), grid_step, 300, 0.05, method)
+            value = stable_heat_kernel(jnp.asarray(weights), grid_step, 300, 0.05, method)
             np.testing.assert_allclose(np.asarray(value), expected, atol=1e-12)
 
 
@@ -76,24 +94,26 @@ def test_directed_graphs_through_expm():
     with jax.enable_x64(True):
         weights = random_weights(rng, 5, symmetric=False)
         expected, _ = reference_stable(weights, 0.05, 300, 0.05)
-        value = hk.stable_heat_kernel(jnp.asarray(weights), 0.05, 300, 0.05, "expm")
+        value = stable_heat_kernel(jnp.asarray(weights), 0.05, 300, 0.05, "expm")
         np.testing.assert_allclose(np.asarray(value), expected, atol=1e-12)
 
 
-def test_eigen_form_of_eq_4_4_and_binary_powers_equal_expm():
+def test_eigen_form_of_eq_4_4_and_the_factored_grid_equal_expm():
     rng = np.random.default_rng(3)
     with jax.enable_x64(True):
         weights = random_weights(rng, 6)
         laplacian = jnp.asarray(reference_laplacian(weights))
-        index = jnp.asarray(rng.integers(0, 300, (6, 6)))
+        index = jnp.asarray(rng.integers(1, 301, (6, 6))).at[0, 1].set(1).at[2, 3].set(300).at[4, 4].set(18)
         eigenvalues, vectors = np.linalg.eigh(np.asarray(laplacian))
         for k in (1, 13, 299):
             eq_4_4 = (vectors * np.exp(-eigenvalues * 0.05 * k)) @ vectors.T
             np.testing.assert_allclose(eq_4_4, scipy.linalg.expm(-0.05 * k * np.asarray(laplacian)), atol=1e-12)
-        powers = np.asarray(hk.kernel_at(laplacian, index, 0.05, 300))
-        for u, v in [(0, 0), (1, 4), (5, 2)]:
-            k = int(index[u, v])
-            assert powers[u, v] == pytest.approx(scipy.linalg.expm(-0.05 * k * np.asarray(laplacian))[u, v], abs=1e-12)
+        factors = hk.grid_factors(hk.step_kernel(laplacian, 0.05, "taylor"), 300)
+        powers = np.asarray(hk.kernel_at(*factors, index))
+        for u in range(6):
+            for v in range(6):  # every pair at its own k, the grid's ends and a block's edge among them
+                k = int(index[u, v])
+                assert powers[u, v] == pytest.approx(scipy.linalg.expm(-0.05 * k * np.asarray(laplacian))[u, v], abs=1e-12)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -101,22 +121,22 @@ def test_no_stable_value_gives_zero(method):
     with jax.enable_x64(True):
         # A grid too short for the off-diagonal entries to settle: they rise by over 5% a step.
         weights = jnp.asarray(random_weights(np.random.default_rng(4), 4))
-        index, stable = hk.critical_index(hk.normalised_laplacian(weights), 0.05, 5, 0.05, method)
-        value = hk.stable_heat_kernel(weights, 0.05, 5, 0.05, method)
+        index, stable = critical_index(hk.normalised_laplacian(weights), 0.05, 5, 0.05, method)
+        value = stable_heat_kernel(weights, 0.05, 5, 0.05, method)
         assert bool(jnp.all(jnp.diagonal(stable))) and not bool(jnp.any(stable & ~jnp.eye(4, dtype=bool)))
         np.testing.assert_array_equal(np.asarray(value)[~np.eye(4, dtype=bool)], 0.0)
         # An isolated node (an inactive agent: all of its weights zero) exchanges nothing.
         isolated = weights.at[2, :].set(0.0).at[:, 2].set(0.0)
-        value = np.asarray(hk.stable_heat_kernel(isolated, 0.05, 300, 0.05, method))
+        value = np.asarray(stable_heat_kernel(isolated, 0.05, 300, 0.05, method))
         assert np.all(value[2, [0, 1, 3]] == 0) and np.all(value[[0, 1, 3], 2] == 0)
         assert np.all(np.isfinite(value))
 
 
 def loss_of(weights, method):
-    return jnp.sum(jnp.sin(3.0 * hk.stable_heat_kernel(weights, 0.05, 300, 0.05, method)))
+    return jnp.sum(jnp.sin(3.0 * stable_heat_kernel(weights, 0.05, 300, 0.05, method)))
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ["taylor", "eigh", SLOW_EXPM])
 def test_gradients_equal_finite_differences(method):
     rng = np.random.default_rng(5)
     with jax.enable_x64(True):
@@ -134,12 +154,12 @@ def test_gradients_equal_finite_differences(method):
 
 
 def test_both_methods_agree_in_float32_and_under_vmap():
+    """The powers route against the eigen-form (their derivatives are different formulas)."""
     weights = jnp.asarray(np.stack([random_weights(np.random.default_rng(6 + i), 5) for i in range(8)]), jnp.float32)
-    values = [jax.jit(jax.vmap(lambda w, m=m: hk.stable_heat_kernel(w, 0.05, 300, 0.05, m)))(weights) for m in METHODS]
+    methods = ("taylor", "eigh")
+    values = [jax.jit(jax.vmap(lambda w, m=m: hk.stable_heat_kernel(w, 0.05, 300, 0.05, m)))(weights) for m in methods]
     np.testing.assert_allclose(values[0], values[1], atol=2e-5)
-    grads = [
-        jax.grad(lambda w, m=m: jnp.sum(jnp.sin(3.0 * hk.stable_heat_kernel(w, 0.05, 300, 0.05, m))))(weights) for m in METHODS
-    ]
+    grads = [jax.grad(lambda w, m=m: jnp.sum(jnp.sin(3.0 * stable_heat_kernel(w, 0.05, 300, 0.05, m))))(weights) for m in methods]
     np.testing.assert_allclose(grads[0], grads[1], rtol=1e-3, atol=1e-4)
 
 
@@ -171,6 +191,6 @@ def test_figure_4_2_the_heat_kernel_keeps_the_bridge_that_thresholding_loses():
     assert not above_percentile[bridge]
     kept = int(above_percentile.sum())
     for grid_step, keeps_bridge in ((0.05, True), (1.0, False)):
-        heat = np.asarray(hk.stable_heat_kernel(jnp.asarray(weights, jnp.float32), grid_step, 300, 0.05))
+        heat = np.asarray(stable_heat_kernel(jnp.asarray(weights, jnp.float32), grid_step, 300, 0.05))
         by_heat = np.argsort(-np.array([heat[e] for e in edges]))[:kept]
         assert (bridge in by_heat) == keeps_bridge, grid_step

@@ -130,7 +130,9 @@ def test_updates_per_round_chunks_the_schedule(tiny):
 
         n_collections = tiny.eval_every // (k * tiny.update_every)
         by_hand, _ = jax.jit(lambda s, n=n_collections: jax.lax.scan(collection, s, None, n))(start)
-        period_state = period.replace(key=by_hand.key)  # the key differs by the evaluation's split
+        # The key differs by the evaluation's split; the best actor is the period's own bookkeeping
+        # (train.keep_best, tested above), which collections and updates by hand do not do.
+        period_state = period.replace(key=by_hand.key, best_actor=by_hand.best_actor, best_return=by_hand.best_return)
         if k == 1:
             assert leaves_equal(period_state, by_hand)
         else:  # its rounds unrolled here, a scan in the learner: equal up to float rounding

@@ -14,30 +14,32 @@ and H*_uv = 0 where no grid point is stable (the pair does not communicate).
 
 Three routes, equal in value (each pinned to `scipy.linalg.expm` in tests/test_heat_kernel.py):
 - **"taylor"** (CDC's default) and **"expm"**: on a uniform grid H(p_k) = E^k with
-  E = H(dp) = expm(-dp L^), so one step kernel gives the whole grid by multiplication
-  (doubling: log2 P batched products). E is `jax.scipy.linalg.expm` ("expm", which takes
-  directed graphs too) or a Taylor series of fixed order after a fixed scaling, exact to
-  float precision because a symmetric graph's L^ has its eigenvalues in [0, 2]
-  (`step_kernel`). The value at each pair's own k^ is recomputed by binary powers (E, E^2,
-  E^4, ... then one matrix-vector product per set bit of k^, `kernel_at`), so that its
-  gradient runs through E and products only.
+  E = H(dp) = expm(-dp L^), so one step kernel gives the whole grid by multiplication. E is
+  `jax.scipy.linalg.expm` ("expm", which takes directed graphs too) or a Taylor series of
+  fixed order after a fixed scaling, exact to float precision because a symmetric graph's
+  L^ has its eigenvalues in [0, 2] (`step_kernel`). The grid is never stored: with
+  b = ceil(sqrt(P)), E^k = E^(b j) E^(i+1) for k = b j + i + 1 (`grid_factors`: two stacks
+  of about sqrt(P) powers each), and the search's reduction reads H(p_k) and H(p_{k+1}) as
+  products of the two, which XLA fuses into it (`first_stable`). The value at each pair's
+  own k^ is one row of E^(b j) times one column of E^(i+1) (`kernel_at`), so its gradient
+  runs through two gathers and the factors' products only.
 - **"eigh"**: one `eigh` of the symmetric L^ gives the grid by eq. 4.4 and the values at k^;
   their derivative is the Daleckii-Krein formula (`spectral_stable_kernel`), continuous
   through repeated eigenvalues (autodiff through `eigh` would divide by eigenvalue gaps,
   which vanish on symmetric configurations such as equal distances between agents).
 The critical times are piecewise constant in the weights: the search carries no gradient,
-only H at p^ does (to the edge weights, hence to eq. 4.1-4.2's networks).
+only H at p^ does (to the edge weights, hence to eq. 4.1-4.2's networks). The matrices are
+N x N for N agents, and their products are written out as multiply-adds (`matmul`).
 
 Why "taylor" is the default: inside a training loop with minibatches of 1,024 graphs, XLA's
 CPU runtime (jaxlib 0.10.2) wedged on this project's 2-core machine, every worker of its
 thread pool waiting and the program never finishing, when the program held LAPACK's `eigh`
 (and, earlier, a `lax.while_loop` that stopped the search once every pair had found its
-point: hence the whole grid is read at once, `first_stable`). It was reproduced three
+point: hence the search reads the whole grid in one reduction). It was reproduced three
 times with "eigh" and never with "taylor" or "expm"; `--xla_cpu_multi_thread_eigen=false`
 did not prevent it. "taylor" has no custom call and no run-time branch, and is faster than
 `jax.scipy.linalg.expm`, whose batched form evaluates every Pade branch and 16 conditional
-squarings per matrix (timed by benchmarks/cdc_throughput.py: at B = 1,024, N = 4 one batched
-`expm` took 47-65 ms here, 180 ms with its gradient, measured while other jobs ran).
+squarings per matrix. benchmarks/results/cdc.md times the routes.
 
 Degrees are floored at `DEGREE_FLOOR` before D^-1/2, so that an isolated node (an inactive
 agent, all of its weights zero) gives a zero row of L^ rather than a division by zero. Its
@@ -55,7 +57,52 @@ from jax.scipy.linalg import expm
 
 DEGREE_FLOOR = 1e-6
 METHODS = ("taylor", "expm", "eigh")
-TAYLOR_ORDER, TAYLOR_NORM = 12, 0.25  # the series' terms, and the norm it is summed at (scaling and squaring)
+TAYLOR_NORM = 0.25  # the largest norm at which the series is summed (scaling and squaring above it)
+UNROLLED_UP_TO = 16  # matrix products of up to this many agents are written out (`matmul`)
+
+
+def matmul(a: jax.Array, b: jax.Array) -> jax.Array:
+    """a @ b for stacks of small matrices `[..., N, K] @ [..., K, M]` (leading axes broadcast),
+    written as K broadcast multiply-adds. XLA's CPU dot is slow on large batches of tiny
+    matrices: 1,024 products of 4 x 4 took 3 ms here, against 0.04 ms written out, which XLA
+    also fuses into the search's reduction (`first_stable`). The gradient is two more such
+    products (`_matmul_vjp`); autodiff of the written-out form would be N slices and pads.
+    Matrices larger than `UNROLLED_UP_TO` go to the dot."""
+    if a.shape[-1] > UNROLLED_UP_TO:
+        return a @ b
+    return _unrolled_matmul(a, b)
+
+
+def _multiply_adds(a: jax.Array, b: jax.Array) -> jax.Array:
+    product = a[..., :, 0, None] * b[..., None, 0, :]
+    for j in range(1, a.shape[-1]):
+        product = product + a[..., :, j, None] * b[..., None, j, :]
+    return product
+
+
+def _sum_to(x: jax.Array, shape: tuple[int, ...]) -> jax.Array:
+    """x summed over the axes along which an operand of `shape` was broadcast."""
+    x = jnp.sum(x, axis=tuple(range(x.ndim - len(shape))))
+    return jnp.sum(x, axis=tuple(i for i, size in enumerate(shape) if size == 1 and x.shape[i] != 1), keepdims=True)
+
+
+@jax.custom_vjp
+def _unrolled_matmul(a: jax.Array, b: jax.Array) -> jax.Array:
+    return _multiply_adds(a, b)
+
+
+def _matmul_forward(a, b):
+    return _multiply_adds(a, b), (a, b)
+
+
+def _matmul_vjp(residuals, cotangent):
+    a, b = residuals
+    da = _multiply_adds(cotangent, jnp.swapaxes(b, -1, -2))  # dL/da = g b^T
+    db = _multiply_adds(jnp.swapaxes(a, -1, -2), cotangent)  # dL/db = a^T g
+    return _sum_to(da, a.shape), _sum_to(db, b.shape)
+
+
+_unrolled_matmul.defvjp(_matmul_forward, _matmul_vjp)
 
 
 def normalised_laplacian(weights: jax.Array) -> jax.Array:
@@ -66,32 +113,64 @@ def normalised_laplacian(weights: jax.Array) -> jax.Array:
     return inv_sqrt[..., :, None] * laplacian * inv_sqrt[..., None, :]
 
 
+def taylor_order(norm: float, dtype) -> int:
+    """The fewest terms m of the exponential's series at a matrix of norm <= `norm` whose
+    remainder bound norm^(m+1) / (m+1)! is below the dtype's resolution (float32: 5 terms at
+    norm 0.1, float64: 9)."""
+    order, term = 0, 1.0
+    while term * norm / (order + 1) >= float(jnp.finfo(dtype).eps) / 2:
+        order, term = order + 1, term * norm / (order + 1)
+    return max(order, 1)
+
+
 def step_kernel(laplacian: jax.Array, grid_step: float, method: str = "expm") -> jax.Array:
     """E = H(dp) = expm(-dp L^) (eq. 4.9 at the grid step), `[..., N, N]`: "expm",
     `jax.scipy.linalg.expm` (Pade, its scaling chosen from the matrix at run time); "taylor",
-    the series to order 12 after a scaling fixed in advance, which the normalised Laplacian of
-    a symmetric graph allows (its eigenvalues lie in [0, 2], so ||dp L^|| <= 2 dp): the
-    remainder is below 1e-17 of the norm, and the whole is a fixed chain of matrix products,
-    without the run-time branches and custom calls of `expm`."""
+    the series after a scaling fixed in advance, which the normalised Laplacian of a symmetric
+    graph allows (its eigenvalues lie in [0, 2], so ||dp L^|| <= 2 dp), to the order at which
+    the remainder is below the dtype's resolution (`taylor_order`): a fixed chain of matrix
+    products, without the run-time branches and custom calls of `expm`."""
     if method == "expm":
         return expm(-grid_step * laplacian)
     squarings = max(0, math.ceil(math.log2(2.0 * grid_step / TAYLOR_NORM)))
     scaled = -grid_step / 2**squarings * laplacian
     eye = jnp.eye(laplacian.shape[-1], dtype=laplacian.dtype)
     kernel = eye
-    for k in range(TAYLOR_ORDER, 0, -1):  # Horner: I + A (I + A/2 (... (I + A/m)))
-        kernel = eye + (scaled @ kernel) / k
+    for k in range(taylor_order(2.0 * grid_step / 2**squarings, laplacian.dtype), 0, -1):
+        kernel = eye + matmul(scaled, kernel) / k  # Horner: I + A (I + A/2 (... (I + A/m)))
     for _ in range(squarings):
-        kernel = kernel @ kernel
+        kernel = matmul(kernel, kernel)
     return kernel
 
 
 def _powers(kernel: jax.Array, count: int) -> jax.Array:
     """E^1..E^count `[..., count, N, N]` by doubling: log2(count) batched products, no loop."""
     powers = kernel[..., None, :, :]
-    while powers.shape[-3] < count:
-        powers = jnp.concatenate([powers, powers[..., -1:, :, :] @ powers], axis=-3)
-    return powers[..., :count, :, :]
+    while (have := powers.shape[-3]) < count:  # E^(m+1..m+j) = E^m E^(1..j), only the powers needed
+        more = matmul(powers[..., -1:, :, :], powers[..., : min(have, count - have), :, :])
+        powers = jnp.concatenate([powers, more], axis=-3)
+    return powers
+
+
+def grid_factors(kernel: jax.Array, grid_points: int) -> tuple[jax.Array, jax.Array]:
+    """The grid H(p_k) = E^k, k = 1..P, as products of two short stacks: with b = ceil(sqrt(P)),
+    E^k = E^(b j) E^(i+1) for k = b j + i + 1. Returns (strides `[..., J, N, N]` = E^0, E^b,
+    E^2b, ..., steps `[..., b + 1, N, N]` = E^1..E^(b+1)), about 2 sqrt(P) products where the
+    whole grid takes P; the search (`factored_critical_index`) and the values at p^
+    (`kernel_at`) read the grid from them without storing it."""
+    block = max(1, math.isqrt(grid_points - 1) + 1) if grid_points > 1 else 1
+    blocks = (grid_points - 1) // block + 1
+    steps = _powers(kernel, block + 1)
+    eye = jnp.broadcast_to(jnp.eye(kernel.shape[-1], dtype=kernel.dtype), kernel.shape)[..., None, :, :]
+    if blocks == 1:
+        return eye, steps
+    return jnp.concatenate([eye, _powers(steps[..., block - 1, :, :], blocks - 1)], axis=-3), steps
+
+
+def _grid_of(strides: jax.Array, steps: jax.Array, shift: int = 0) -> jax.Array:
+    """E^(b j + i + 1 + shift) `[..., J, b, N, N]` for every j, i (shift 0 or 1)."""
+    block = steps.shape[-3] - 1
+    return matmul(strides[..., :, None, :, :], steps[..., None, shift : block + shift, :, :])
 
 
 def spectral_grid(eigenvalues: jax.Array, vectors: jax.Array, grid_step: float, grid_points: int) -> jax.Array:
@@ -105,7 +184,8 @@ def spectral_grid(eigenvalues: jax.Array, vectors: jax.Array, grid_step: float, 
 def heat_kernel_grid(laplacian: jax.Array, grid_step: float, grid_points: int, method: str = "expm") -> jax.Array:
     """H(p_k) for k = 1..P `[..., P, N, N]` by any route."""
     if method in ("taylor", "expm"):
-        return _powers(step_kernel(laplacian, grid_step, method), grid_points)
+        grid = _grid_of(*grid_factors(step_kernel(laplacian, grid_step, method), grid_points))
+        return grid.reshape(grid.shape[:-4] + (-1,) + grid.shape[-2:])[..., :grid_points, :, :]
     if method == "eigh":
         return spectral_grid(*jnp.linalg.eigh(laplacian), grid_step, grid_points)
     raise ValueError(f"unknown heat kernel method {method!r}; allowed: {', '.join(map(repr, METHODS))}")
@@ -118,23 +198,38 @@ def relative_change(h: jax.Array, h_next: jax.Array) -> jax.Array:
     return jnp.where(magnitude > 0, jnp.abs(h_next - h) / jnp.where(magnitude > 0, magnitude, 1.0), jnp.inf)
 
 
-def first_stable(grid: jax.Array, threshold: float) -> tuple[jax.Array, jax.Array]:
-    """Eq. 4.5 on H(p_1..p_P) `[..., P, N, N]`: (k^ `[..., N, N]` int32, the first grid index
-    whose relative change to the next point is below `threshold`; `stable`, whether any is).
-    One reduction over the grid (a sentinel that always passes marks "none"), so that XLA
-    fuses the grid into it instead of computing it once per reduction."""
-    passes = relative_change(grid[..., :-1, :, :], grid[..., 1:, :, :]) < threshold
-    sentinel = jnp.ones_like(passes[..., :1, :, :])
-    first = jnp.argmax(jnp.concatenate([passes, sentinel], axis=-3), axis=-3).astype(jnp.int32)
-    return first + 1, first < passes.shape[-3]
+def first_stable(h: jax.Array, h_next: jax.Array, threshold: float, steps: int) -> tuple[jax.Array, jax.Array]:
+    """Eq. 4.5 on pairs of consecutive grid points laid out `[..., J, I, N, N]`, h = H(p_k) and
+    h_next = H(p_{k+1}) for k = I j + i + 1 (points with k > `steps` = P - 1 are padding):
+    (k^ `[..., N, N]` int32, the first k whose relative change to the next point is below
+    `threshold`; `stable`, whether any is). One min-reduction, into which XLA fuses the
+    products that make h and h_next, so that the grid is never stored."""
+    passes = relative_change(h, h_next) < threshold
+    offsets = jnp.arange(h.shape[-4] * h.shape[-3], dtype=jnp.int32).reshape(h.shape[-4:-2])[:, :, None, None]
+    first = jnp.min(jnp.where(passes & (offsets < steps), offsets, steps), axis=(-4, -3))
+    return first + 1, first < steps
+
+
+def first_stable_on(grid: jax.Array, threshold: float) -> tuple[jax.Array, jax.Array]:
+    """`first_stable` on a whole grid H(p_1..p_P) `[..., P, N, N]`."""
+    points = grid[..., None, :, :, :]
+    return first_stable(points[..., :-1, :, :], points[..., 1:, :, :], threshold, grid.shape[-3] - 1)
 
 
 def critical_index(
     laplacian: jax.Array, grid_step: float, grid_points: int, threshold: float, method: str = "taylor"
 ) -> tuple[jax.Array, jax.Array]:
     """Eq. 4.5's search, without gradient: (k^ `[..., N, N]`, the grid index of p^; `stable`)."""
-    grid = heat_kernel_grid(jax.lax.stop_gradient(laplacian), grid_step, grid_points, method)
-    return first_stable(grid, threshold)
+    laplacian = jax.lax.stop_gradient(laplacian)
+    if method == "eigh":
+        return first_stable_on(spectral_grid(*jnp.linalg.eigh(laplacian), grid_step, grid_points), threshold)
+    return factored_critical_index(*grid_factors(step_kernel(laplacian, grid_step, method), grid_points), threshold, grid_points)
+
+
+def factored_critical_index(strides, steps, threshold: float, grid_points: int) -> tuple[jax.Array, jax.Array]:
+    """Eq. 4.5's search on the grid of `grid_factors`, without gradient."""
+    strides, steps = jax.lax.stop_gradient((strides, steps))
+    return first_stable(_grid_of(strides, steps), _grid_of(strides, steps, shift=1), threshold, grid_points - 1)
 
 
 # --- H* with its gradient: the eigen-form (symmetric graphs) ----------------------------------
@@ -151,7 +246,7 @@ def _divided_differences(eigenvalues: jax.Array, time: jax.Array) -> jax.Array:
 
 def _spectral_parts(laplacian, grid_step, grid_points, threshold):
     eigenvalues, vectors = jnp.linalg.eigh(laplacian)
-    index, stable = first_stable(spectral_grid(eigenvalues, vectors, grid_step, grid_points), threshold)
+    index, stable = first_stable_on(spectral_grid(eigenvalues, vectors, grid_step, grid_points), threshold)
     times = grid_step * index.astype(laplacian.dtype)
     decay = jnp.exp(-times[..., None] * eigenvalues[..., None, None, :])  # [..., u, v, i]
     value = jnp.einsum("...uvi,...ui,...vi->...uv", decay, vectors, vectors)  # eq. 4.4 at p^(u, v)
@@ -179,21 +274,16 @@ def _spectral_stable_kernel_jvp(grid_step, grid_points, threshold, primals, tang
     return value, jnp.where(stable, tangent, 0.0)
 
 
-# --- H* with its gradient: powers of one expm (any graph) -------------------------------------
-def kernel_at(laplacian: jax.Array, index: jax.Array, grid_step: float, grid_points: int, method: str = "expm") -> jax.Array:
-    """H(p_k)_uv = (E^k)_uv for each pair's own grid index k = `index[..., u, v]` (in 0..P),
-    `[..., N, N]`: binary powers of E = expm(-dp L^), so that the gradient runs through
-    `expm` and matrix products only."""
-    n = laplacian.shape[-1]
-    squares = [step_kernel(laplacian, grid_step, method)]  # E^(2^b)
-    for _ in range(max(math.ceil(math.log2(grid_points + 1)), 1) - 1):
-        squares.append(squares[-1] @ squares[-1])
-    # One vector per pair: column v of E^k is E^k e_v, and its row u the entry.
-    vectors = jnp.broadcast_to(jnp.eye(n, dtype=laplacian.dtype), index.shape + (n,))  # [..., u, v, :] = e_v
-    for bit, square in enumerate(squares):
-        moved = jnp.einsum("...ij,...uvj->...uvi", square, vectors)
-        vectors = jnp.where(((index >> bit) & 1)[..., None] == 1, moved, vectors)
-    return jnp.einsum("...uvu->...uv", vectors)
+# --- H* with its gradient: powers of one step kernel (any graph) ------------------------------
+def kernel_at(strides: jax.Array, steps: jax.Array, index: jax.Array) -> jax.Array:
+    """H(p_k)_uv = (E^k)_uv for each pair's own grid index k = `index[..., u, v]` (in 1..P),
+    `[..., N, N]`, from `grid_factors`: row u of E^(b j) times column v of E^(i+1), so that the
+    gradient runs through two gathers and the factors' products only."""
+    block = steps.shape[-3] - 1
+    stride, step = jnp.divmod(jnp.maximum(index, 1) - 1, block)  # k = b j + i + 1
+    rows = jnp.take_along_axis(jnp.swapaxes(strides, -3, -2), stride[..., None], axis=-2)  # [..., u, v, :] row u of E^(b j)
+    columns = jnp.take_along_axis(jnp.moveaxis(steps, -1, -3), jnp.swapaxes(step, -1, -2)[..., None], axis=-2)
+    return jnp.sum(rows * jnp.swapaxes(columns, -2, -3), axis=-1)  # columns: [..., v, u, :] column v of E^(i+1)
 
 
 def stable_heat_kernel(
@@ -205,5 +295,8 @@ def stable_heat_kernel(
     laplacian = normalised_laplacian(weights)
     if method == "eigh":
         return spectral_stable_kernel(laplacian, grid_step, grid_points, threshold)
-    index, stable = critical_index(laplacian, grid_step, grid_points, threshold, method)
-    return jnp.where(stable, kernel_at(laplacian, index, grid_step, grid_points, method), 0.0)
+    if method not in METHODS:
+        raise ValueError(f"unknown heat kernel method {method!r}; allowed: {', '.join(map(repr, METHODS))}")
+    strides, steps = grid_factors(step_kernel(laplacian, grid_step, method), grid_points)
+    index, stable = factored_critical_index(strides, steps, threshold, grid_points)
+    return jnp.where(stable, kernel_at(strides, steps, index), 0.0)
