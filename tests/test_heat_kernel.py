@@ -18,7 +18,7 @@ def jitted(fn, static_argnums):
     operations is dispatched, and compiled, on its own (2 to 3 times slower here). "expm" stays
     eager: its jitted program (every Pade branch) compiles slower than it runs."""
     compiled = jax.jit(fn, static_argnums=static_argnums)
-    return lambda *args: (fn if "expm" in args else compiled)(*args)
+    return lambda *args: (fn if args[4:] == ("expm",) else compiled)(*args)
 
 
 stable_heat_kernel = jitted(hk.stable_heat_kernel, (1, 2, 3, 4))
@@ -194,3 +194,12 @@ def test_figure_4_2_the_heat_kernel_keeps_the_bridge_that_thresholding_loses():
         heat = np.asarray(stable_heat_kernel(jnp.asarray(weights, jnp.float32), grid_step, 300, 0.05))
         by_heat = np.argsort(-np.array([heat[e] for e in edges]))[:kept]
         assert (bridge in by_heat) == keeps_bridge, grid_step
+
+
+def test_an_unknown_route_is_refused():
+    for call in (
+        lambda: hk.stable_heat_kernel(jnp.ones((3, 3)), 0.05, 10, 0.05, "pade"),
+        lambda: hk.heat_kernel_grid(jnp.eye(3), 0.05, 10, "pade"),
+    ):
+        with pytest.raises(ValueError, match="allowed: 'taylor', 'expm', 'eigh'"):
+            call()

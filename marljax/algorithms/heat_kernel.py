@@ -132,6 +132,8 @@ def step_kernel(laplacian: jax.Array, grid_step: float, method: str = "expm") ->
     products, without the run-time branches and custom calls of `expm`."""
     if method == "expm":
         return expm(-grid_step * laplacian)
+    if method != "taylor":
+        raise ValueError(f"unknown heat kernel method {method!r}; allowed: {', '.join(map(repr, METHODS))}")
     squarings = max(0, math.ceil(math.log2(2.0 * grid_step / TAYLOR_NORM)))
     scaled = -grid_step / 2**squarings * laplacian
     eye = jnp.eye(laplacian.shape[-1], dtype=laplacian.dtype)
@@ -158,7 +160,7 @@ def grid_factors(kernel: jax.Array, grid_points: int) -> tuple[jax.Array, jax.Ar
     E^2b, ..., steps `[..., b + 1, N, N]` = E^1..E^(b+1)), about 2 sqrt(P) products where the
     whole grid takes P; the search (`factored_critical_index`) and the values at p^
     (`kernel_at`) read the grid from them without storing it."""
-    block = max(1, math.isqrt(grid_points - 1) + 1) if grid_points > 1 else 1
+    block = math.isqrt(max(grid_points - 1, 0)) + 1  # ceil(sqrt(P))
     blocks = (grid_points - 1) // block + 1
     steps = _powers(kernel, block + 1)
     eye = jnp.broadcast_to(jnp.eye(kernel.shape[-1], dtype=kernel.dtype), kernel.shape)[..., None, :, :]
@@ -183,12 +185,10 @@ def spectral_grid(eigenvalues: jax.Array, vectors: jax.Array, grid_step: float, 
 
 def heat_kernel_grid(laplacian: jax.Array, grid_step: float, grid_points: int, method: str = "expm") -> jax.Array:
     """H(p_k) for k = 1..P `[..., P, N, N]` by any route."""
-    if method in ("taylor", "expm"):
-        grid = _grid_of(*grid_factors(step_kernel(laplacian, grid_step, method), grid_points))
-        return grid.reshape(grid.shape[:-4] + (-1,) + grid.shape[-2:])[..., :grid_points, :, :]
     if method == "eigh":
         return spectral_grid(*jnp.linalg.eigh(laplacian), grid_step, grid_points)
-    raise ValueError(f"unknown heat kernel method {method!r}; allowed: {', '.join(map(repr, METHODS))}")
+    grid = _grid_of(*grid_factors(step_kernel(laplacian, grid_step, method), grid_points))
+    return grid.reshape(grid.shape[:-4] + (-1,) + grid.shape[-2:])[..., :grid_points, :, :]
 
 
 # --- eq. 4.5: the critical times ---------------------------------------------------------------
@@ -295,8 +295,6 @@ def stable_heat_kernel(
     laplacian = normalised_laplacian(weights)
     if method == "eigh":
         return spectral_stable_kernel(laplacian, grid_step, grid_points, threshold)
-    if method not in METHODS:
-        raise ValueError(f"unknown heat kernel method {method!r}; allowed: {', '.join(map(repr, METHODS))}")
     strides, steps = grid_factors(step_kernel(laplacian, grid_step, method), grid_points)
     index, stable = factored_critical_index(strides, steps, threshold, grid_points)
     return jnp.where(stable, kernel_at(strides, steps, index), 0.0)
