@@ -9,7 +9,8 @@ chapter 3 networks: MADDPG actors of two hidden layers (512, 256), critics of th
 (1024, 512, 256), and MD-MADDPG's encoder of one layer (512), action selector of one
 (256) and M = H = E = 200. The thesis schedule is 60,000 episodes of 100 steps.
 Each algorithm's own settings are a nested dataclass named after it (`config.md_maddpg`,
-`config.commnet`, `config.maac`, `config.cdc`), checked by the algorithm and only when it runs; on the
+`config.commnet`, `config.maac`, `config.cdc`, `config.when2com`, `config.tarmac`,
+`config.st_marl`), checked by the algorithm and only when it runs; on the
 command line they keep their plain names (`--memory-size 32`), shown in a group per
 algorithm. `config.replace(memory_size=32)` routes a setting to its group, and
 `TrainConfig.from_dict` reads config.json records of either layout (the flat one of runs
@@ -37,6 +38,9 @@ from marljax.algorithms.commnet import CommNetSettings
 from marljax.algorithms.common import NoSettings
 from marljax.algorithms.maac import MAACSettings
 from marljax.algorithms.memory import MemorySettings
+from marljax.algorithms.st_marl import STMARLSettings
+from marljax.algorithms.tarmac import TarMACSettings
+from marljax.algorithms.when2com import When2ComSettings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,6 +113,12 @@ class TrainConfig:
     """MAAC's own settings."""
     cdc: CDCSettings = CDCSettings()
     """CDC's own settings (its networks' sizes among them: section 4.3.2's 64 units)."""
+    tarmac: TarMACSettings = TarMACSettings()
+    """TarMAC's own settings."""
+    when2com: When2ComSettings = When2ComSettings()
+    """When2Com's own settings."""
+    st_marl: STMARLSettings = STMARLSettings()
+    """ST-MARL's own settings."""
 
     gumbel_temperature: float = 1.0
     """Temperature of the Gumbel-Softmax relaxation (discrete actions)."""

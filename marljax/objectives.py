@@ -97,8 +97,8 @@ def deterministic_actor_loss(networks, head, replay, actor, critic, key, hparams
     from the buffer, through agent i's critic."""
     batch = replay.batch
     out = replay.outputs(actor)
-    joint = losses.own_action_replaced(batch.action, head.relaxed(key, out))
-    return losses.actor_loss(networks.q(critic, batch.obs, joint, replay.masks), out, hparams.actor_reg, replay.active)
+    q = networks.q_own_replaced(critic, batch.obs, batch.action, head.relaxed(key, out), replay.masks)
+    return losses.actor_loss(q, out, hparams.actor_reg, replay.active)
 
 
 def soft_target(networks, head, replay, target_actor, target_critic, key, hparams):

@@ -421,7 +421,7 @@ def greedy_policy(learner: Learner, actor_params: Any, message_noise: float = 0.
     networks, head = learner.networks, learner.head
 
     def agent_step(params, obs, carry, masks, key):
-        return networks.step(params, obs, carry, masks, key, message_noise)
+        return networks.execution_step(params, obs, carry, masks, key, message_noise)
 
     def init(n_envs):
         masks = {name: jnp.ones(shape.shape, shape.dtype) for name, shape in _mask_shapes(env, n_envs).items()}

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import envs
+from marljax import losses
 from marljax.algorithms import cdc
 from marljax.config import TrainConfig
 from marljax.train import make_trainer
@@ -123,6 +124,37 @@ def test_q_same_equals_q_of_the_repeated_joint_action(shared):
         trainer.networks.q_same(critic, obs, actions, {}), trainer.networks.q(critic, obs, repeated, {}), rtol=1e-6
     )
     assert trainer.networks.critic_per_agent == (not shared)
+
+
+def test_the_shared_prefix_policy_gradient_equals_q_of_the_replaced_joint_actions():
+    # CDC's eq. 3.9 rows read the buffer's common prefix once; values and gradients must be
+    # those of the N full sequences, with and without inactive agents.
+    n_agents = 4
+    config = TrainConfig(env="formation_control", algo="cdc", n_agents=n_agents).replace(
+        cdc_hidden=(8,), message_size=4, lstm_size=8
+    )
+    networks = make_trainer(config).networks
+    keys = jax.random.split(jax.random.key(14), 4)
+    obs = jax.random.normal(keys[0], (3, n_agents, 6))
+    buffer = jax.nn.one_hot(jax.random.randint(keys[1], (3, n_agents), 0, 5), 5)
+    policy = jax.nn.softmax(jax.random.normal(keys[2], (3, n_agents, 5)))
+    _, critic = networks.init(keys[3], obs[0])
+    for masks in ({}, {"active": jnp.arange(n_agents) != 1}):
+
+        def loss(critic, policy, route):
+            return jnp.sum(jnp.sin(route(critic, policy)))
+
+        def shared_prefix(critic, policy, masks=masks):
+            return networks.q_own_replaced(critic, obs, buffer, policy, masks)
+
+        def full_rows(critic, policy, masks=masks):
+            return networks.q(critic, obs, losses.own_action_replaced(buffer, policy), masks)
+
+        values = jax.jit(lambda critic, policy: (shared_prefix(critic, policy), full_rows(critic, policy)))
+        np.testing.assert_allclose(*values(critic, policy), rtol=1e-5, atol=1e-6)
+        gradient = jax.jit(jax.grad(loss, argnums=(0, 1)), static_argnums=2)
+        ours, theirs = (gradient(critic, policy, route) for route in (shared_prefix, full_rows))
+        jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6), ours, theirs)
 
 
 def test_bad_settings_are_refused_with_what_is_allowed():

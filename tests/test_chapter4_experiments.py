@@ -115,7 +115,9 @@ def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
     allowed = "navigation_control, formation_control, line_control, pack_control"
     with pytest.raises(SystemExit, match=f"unknown envs \\['nowhere'\\]; allowed: {allowed}"):
         chapter4.main("table-4-1", "smoke", envs=("nowhere",), results_dir=tmp_path)
-    with pytest.raises(SystemExit, match="unknown algos \\['qmix'\\]; allowed: ddpg, maddpg, commnet, maac, cdc"):
+    with pytest.raises(
+        SystemExit, match="unknown algos \\['qmix'\\]; allowed: ddpg, maddpg, commnet, maac, st_marl, when2com, tarmac, cdc"
+    ):
         chapter4.main("table-4-1", "smoke", algos=("qmix",), results_dir=tmp_path)
     with pytest.raises(SystemExit, match="unknown agents \\[12\\]; allowed: 3, 4, 5, 6, 7, 8, 10"):
         chapter4.main("table-4-1", "smoke", agents=(12,), results_dir=tmp_path)

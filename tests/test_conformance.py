@@ -12,12 +12,17 @@ from marljax import algorithms, objectives
 from marljax.train import make_trainer
 from tests import conftest, toys
 
-NAMES = [*algorithms.ALGORITHMS, *toys.TOYS]
+# Chapter 4's comparison methods run here in make test-slow (TarMAC's and ST-MARL's trainers take
+# a minute to compile; toy_delayed and toy_recurrent run their contracts in `make test`), to keep
+# `make test` under 15 minutes.
+SLOW = {"tarmac", "when2com", "st_marl"}
+NAMES = [pytest.param(name, marks=pytest.mark.slow) if name in SLOW else name for name in [*algorithms.ALGORITHMS, *toys.TOYS]]
 TINY = (
     conftest.TINY.replace(n_agents=3, total_steps=900, learning_starts=300, eval_every=600, buffer_size=1_000)
     .replace(batch_size=16, eval_episodes=2, episode_length=10, actor_hidden=(8,), critic_hidden=(8,), encoder_hidden=(8,))
     .replace(embedding_size=4, context_size=4, memory_size=4, action_hidden=(8,), attention_heads=2)
     .replace(cdc_hidden=(8,), message_size=4, lstm_size=8, grid_points=20)  # CDC's
+    .replace(key_size=4, value_size=4, match_size=4)  # TarMAC's, When2Com's
 )
 
 
@@ -46,14 +51,16 @@ def batch_of(trainer, state):
 def test_step_and_policy_agree_at_the_stored_context(name):
     trainer, state = warmed_up(name)
     networks = trainer.networks
-    out, context, carry = jax.vmap(networks.step, in_axes=(None, 0, 0, 0))(state.actor, state.obs, state.carry, state.masks)
+    act = jax.jit(jax.vmap(networks.step, in_axes=(None, 0, 0, 0)))  # jitted: eager dispatch takes longer than compiling
+    out, context, carry = act(state.actor, state.obs, state.carry, state.masks)
     if trainer.learner.sequence_length > 1:  # the burn-in from stored carries reproduces acting's outputs
         replay = trainer.replay(batch_of(trainer, state))
         last = replay.batch
-        again, _, _ = jax.vmap(networks.step, in_axes=(None, 0, 0, 0))(state.actor, last.obs, last.carry, last.masks)
-        np.testing.assert_allclose(replay.outputs(state.actor), again, rtol=1e-5, atol=1e-6)
+        again, _, _ = act(state.actor, last.obs, last.carry, last.masks)
+        np.testing.assert_allclose(jax.jit(replay.outputs)(state.actor), again, rtol=1e-5, atol=1e-6)
         return
-    np.testing.assert_allclose(networks.policy(state.actor, state.obs, context, state.masks), out, rtol=1e-5, atol=1e-6)
+    policy = jax.jit(networks.policy)
+    np.testing.assert_allclose(policy(state.actor, state.obs, context, state.masks), out, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -104,10 +111,10 @@ def test_finite_gradients_reach_every_parameter_group(name):
     replay = trainer.replay(batch_of(trainer, state))
     key = jax.random.key(2)
     actor_loss, critic_loss = summed_losses(trainer, state, replay, key)
-    assert _every_leaf_moves(jax.grad(actor_loss)(state.actor)) == [], "actor"  # message heads included
-    assert _every_leaf_moves(jax.grad(critic_loss)(state.critic)) == [], "critic"
+    assert _every_leaf_moves(jax.jit(jax.grad(actor_loss))(state.actor)) == [], "actor"  # message heads included
+    assert _every_leaf_moves(jax.jit(jax.grad(critic_loss))(state.critic)) == [], "critic"
     for model in trainer.networks.auxiliary:
-        grads = jax.grad(lambda p, model=model: model.loss(p, state.actor, replay, key)[0])(state.auxiliary[model.name])
+        grads = jax.jit(jax.grad(lambda p, model=model: model.loss(p, state.actor, replay, key)[0]))(state.auxiliary[model.name])
         assert _every_leaf_moves(grads) == [], model.name
 
 
@@ -122,6 +129,9 @@ def test_the_toys_train_with_masks_and_sequences():
 COUNT_FREE = [
     ("commnet", {"agent_ids": False}),
     ("cdc", {}),
+    pytest.param("tarmac", {}, marks=pytest.mark.slow),  # the delayed contract, which toy_delayed also runs
+    pytest.param("when2com", {}, marks=pytest.mark.slow),
+    pytest.param("st_marl", {}, marks=pytest.mark.slow),
     pytest.param("toy_delayed", {}, marks=pytest.mark.slow),  # a trainer compiled per toy: make test-slow
     pytest.param("toy_recurrent", {}, marks=pytest.mark.slow),
 ]

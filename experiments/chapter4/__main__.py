@@ -37,10 +37,10 @@ from marljax.train import make_trainer
 
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter4"
 
-#: Ours, in table 4.1's order; TarMAC, When2Com, ST-MARL and IS join as they are built (their
-#: names in `thesis.THESIS_ALGORITHMS`). A thesis algorithm not here, or here but not
-#: registered in `marljax.algorithms` yet, is a row of table 4.1 marked "not built yet".
-ALGORITHMS: tuple[str, ...] = ("ddpg", "maddpg", "commnet", "maac", "cdc")
+#: Ours, in table 4.1's order; IS joins as it is built (its name in
+#: `thesis.THESIS_ALGORITHMS`). A thesis algorithm not here, or here but not registered in
+#: `marljax.algorithms` yet, is a row of table 4.1 marked "not built yet".
+ALGORITHMS: tuple[str, ...] = ("ddpg", "maddpg", "commnet", "maac", "st_marl", "when2com", "tarmac", "cdc")
 ENVS: tuple[str, ...] = tuple(thesis.ENV_LABELS)
 TEST_AGENTS: tuple[int, ...] = tuple(thesis.TABLE_4_3)  # table 4.3's 3 to 8
 AGENTS: tuple[int, ...] = tuple(sorted({n for _, n in thesis.SETTINGS} | set(TEST_AGENTS)))

@@ -14,17 +14,30 @@ objective (`marljax.objectives`): the DDPG family's deterministic policy gradien
 | `commnet` | own observation, hidden states averaged over agents | all observations and actions | deterministic | `commnet` |
 | `maac` | own observation | attention over the others | soft | `maac` |
 | `cdc` | pair messages weighted by a learned graph's heat kernel | LSTM over the agents | deterministic | `cdc` |
+| `when2com` | encodings weighted by attention, thresholded at execution | all obs. and actions | deterministic | `when2com` |
+| `tarmac` | own obs., the last step's messages weighted by attention | all obs. and actions | deterministic | `tarmac` |
+| `st_marl` | graph attention over encodings, then an LSTM over time | all obs. and actions | deterministic | `st_marl` |
 
-Every one of them replays single transitions (MD-MADDPG with the memory each agent read).
-CDC's actor parameters are independent of the number of agents, and so are CommNet's
-without agent ids (`--agent-ids False`).
+Every one of them but ST-MARL replays single transitions (MD-MADDPG with the memory each
+agent read; TarMAC with the previous step's observations and the messages they heard, to
+recompute its messages); ST-MARL replays sequences, its LSTM state recomputed over a
+burn-in. CDC's, TarMAC's, When2Com's and ST-MARL's actor parameters are independent of the number of
+agents, and so are CommNet's without agent ids (`--agent-ids False`).
 """
 
 from __future__ import annotations
 
 from marljax import objectives
-from marljax.algorithms import cdc, commnet, maac, maddpg, memory
-from marljax.algorithms.common import ActorCritic, Algorithm, NoSettings, everyone, with_agent_id
+from marljax.algorithms import cdc, commnet, maac, maddpg, memory, st_marl, tarmac, when2com
+from marljax.algorithms.common import (
+    CENTRALISED_CRITIC,
+    ActorCritic,
+    Algorithm,
+    Communication,
+    NoSettings,
+    everyone,
+    with_agent_id,
+)
 
 ALGORITHMS: dict[str, Algorithm] = {
     algorithm.name: algorithm
@@ -37,12 +50,14 @@ ALGORITHMS: dict[str, Algorithm] = {
             "MADDPG: centralised critics see all obs. and actions (eq. 3.9-3.10)",
             maddpg.maddpg,
             objectives.DETERMINISTIC,
+            communication=CENTRALISED_CRITIC,
         ),
         Algorithm(
             "ma_maddpg",
             "meta-agent MADDPG: as MADDPG, and each actor sees all observations",
             maddpg.ma_maddpg,
             objectives.DETERMINISTIC,
+            communication=Communication(explicit=False, aggregation="observation concatenation (actor and critic)"),
         ),
         Algorithm(
             "md_maddpg",
@@ -51,6 +66,7 @@ ALGORITHMS: dict[str, Algorithm] = {
             objectives.DETERMINISTIC,
             settings=memory.MemorySettings,
             corruptible=True,
+            communication=Communication(explicit=True, targeted=False, aggregation="memory cell", delayed=False),
         ),
         Algorithm(
             "commnet",
@@ -58,6 +74,7 @@ ALGORITHMS: dict[str, Algorithm] = {
             commnet.build,
             objectives.DETERMINISTIC,
             settings=commnet.CommNetSettings,
+            communication=Communication(explicit=True, targeted=False, aggregation="mean of hidden states", delayed=False),
             agent_count_free=commnet.agent_count_free,
         ),
         Algorithm(
@@ -66,6 +83,7 @@ ALGORITHMS: dict[str, Algorithm] = {
             maac.build,
             objectives.SOFT,
             settings=maac.MAACSettings,
+            communication=Communication(explicit=False, aggregation="attention (critic)"),
             action_kinds=("discrete",),
         ),
         Algorithm(
@@ -74,7 +92,41 @@ ALGORITHMS: dict[str, Algorithm] = {
             cdc.build,
             objectives.DETERMINISTIC,
             settings=cdc.CDCSettings,
+            communication=Communication(
+                explicit=True, targeted=False, aggregation="heat kernel", graph_based=True, delayed=False
+            ),
             agent_count_free=cdc.agent_count_free,
+        ),
+        Algorithm(
+            "tarmac",
+            "TarMAC: signed messages read by key-query attention at the next step (section 4.4.1)",
+            tarmac.build,
+            objectives.DETERMINISTIC,
+            settings=tarmac.TarMACSettings,
+            communication=Communication(explicit=True, targeted=False, aggregation="attention", delayed=True),
+            corruptible=True,
+            agent_count_free=tarmac.agent_count_free,
+        ),
+        Algorithm(
+            "when2com",
+            "When2Com: encodings weighted by key-query attention, thresholded at execution (section 4.4.1)",
+            when2com.build,
+            objectives.DETERMINISTIC,
+            settings=when2com.When2ComSettings,
+            communication=Communication(explicit=True, targeted=True, aggregation="attention", graph_based=True, delayed=False),
+            agent_count_free=when2com.agent_count_free,
+        ),
+        Algorithm(
+            "st_marl",
+            "ST-MARL: graph attention over the agents, then an LSTM over time (section 4.4.1)",
+            st_marl.build,
+            objectives.DETERMINISTIC,
+            settings=st_marl.STMARLSettings,
+            communication=Communication(
+                explicit=True, targeted=False, aggregation="graph attention + LSTM", graph_based=True, delayed=False
+            ),
+            agent_count_free=st_marl.agent_count_free,
+            sequence_length=st_marl.sequence_length,
         ),
     )
 }
@@ -86,4 +138,4 @@ def get(name: str) -> Algorithm:
     return ALGORITHMS[name]
 
 
-__all__ = ["ALGORITHMS", "ActorCritic", "Algorithm", "NoSettings", "everyone", "get", "with_agent_id"]
+__all__ = ["ALGORITHMS", "ActorCritic", "Algorithm", "Communication", "NoSettings", "everyone", "get", "with_agent_id"]

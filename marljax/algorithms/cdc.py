@@ -71,6 +71,7 @@ from typing import Any, Literal
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from envs.core.environment import is_integer
 from marljax.algorithms import heat_kernel
@@ -145,9 +146,16 @@ class CDCActor(nn.Module):
         senders = jnp.swapaxes(receivers, -2, -3)  # o_v at [u, v]
         pair_encoder = MLP(cfg.cdc_hidden, cfg.message_size, name="phi_c")  # eq. 4.1
         messages = pair_encoder(jnp.concatenate([receivers, senders], axis=-1))  # c_uv [..., N, N, C]
+        edge_encoder = MLP(cfg.cdc_hidden, 1, name="phi_s")  # eq. 4.2, before the sigmoid
         if cfg.symmetric:
             messages = 0.5 * (messages + jnp.swapaxes(messages, -2, -3))
-        logits = MLP(cfg.cdc_hidden, 1, name="phi_s")(messages)[..., 0]  # eq. 4.2, before the sigmoid
+            # s_uv = s_vu: phi_s runs on the N (N + 1) / 2 unordered pairs only.
+            first, second = np.triu_indices(n)
+            pair_of = np.zeros((n, n), int)
+            pair_of[first, second] = pair_of[second, first] = np.arange(first.size)
+            logits = edge_encoder(messages[..., first, second, :])[..., 0][..., pair_of]
+        else:
+            logits = edge_encoder(messages)[..., 0]
         pairs = jnp.ones((n, n), bool) if cfg.self_pairs else ~jnp.eye(n, dtype=bool)
         if active is not None:
             pairs = pairs & active[..., :, None] & active[..., None, :]
@@ -184,24 +192,59 @@ class SequenceCritic(nn.Module):
 
     size: int
 
-    @nn.compact
+    def setup(self):
+        self.lstm = nn.OptimizedLSTMCell(self.size)
+        self.phi_q = nn.Dense(1)
+
+    def read(self, carry, inputs, active_i):
+        """z_i from z_{i-1} and agent i's inputs; `active_i` broadcasts against `carry`'s
+        leading axes (None: every agent acts)."""
+        new, _ = self.lstm(carry, inputs)
+        if active_i is None:
+            return new
+        return tuple(jnp.where(active_i[..., None], x, old) for x, old in zip(new, carry))
+
     def __call__(self, obs: jax.Array, joint_actions: jax.Array, active: jax.Array | None = None) -> jax.Array:
         observed = jnp.broadcast_to(obs[..., None, :, :], joint_actions.shape[:-1] + obs.shape[-1:])
         inputs = jnp.concatenate([observed, joint_actions], axis=-1)  # [..., R, N, D + A]
-        cell = nn.OptimizedLSTMCell(self.size, name="lstm")
         zeros = jnp.zeros(inputs.shape[:-2] + (self.size,), inputs.dtype)
         carry = (zeros, zeros)
         for i in range(inputs.shape[-2]):  # the agents in index order (N is static and small)
-            new, _ = cell(carry, inputs[..., i, :])
-            if active is not None:
-                keep = active[..., None, i, None]
-                new = tuple(jnp.where(keep, x, old) for x, old in zip(new, carry))
-            carry = new
-        return nn.Dense(1, name="phi_q")(carry[1])[..., 0]
+            carry = self.read(carry, inputs[..., i, :], None if active is None else active[..., None, i])
+        return self.phi_q(carry[1])[..., 0]
+
+    def own_replaced(
+        self, obs: jax.Array, buffer_actions: jax.Array, policy_actions: jax.Array, active: jax.Array | None = None
+    ) -> jax.Array:
+        """`__call__` of eq. 3.9's N joint actions (row i: agent i's action from the policy,
+        the others' from the buffer), `[..., N]`, without running N full sequences: rows i
+        and j agree on agents 0..min(i, j) - 1, all at the buffer's actions, so the LSTM
+        reads that prefix once and row i starts from it at agent i. N(N + 1) / 2 + N - 1
+        LSTM steps in place of N^2 (13 of 16 at N = 4, 64 of 100 at N = 10)."""
+        buffer_inputs = jnp.concatenate([obs, buffer_actions], axis=-1)  # [..., N, D + A]
+        policy_inputs = jnp.concatenate([obs, policy_actions], axis=-1)
+        n = obs.shape[-2]
+        zeros = jnp.zeros(obs.shape[:-2] + (1, self.size), obs.dtype)
+        prefix = [(zeros, zeros)]  # z after agents 0..i-1 at the buffer's actions, [..., 1, H]
+        for i in range(n - 1):
+            prefix.append(
+                self.read(prefix[-1], buffer_inputs[..., i : i + 1, :], None if active is None else active[..., i, None])
+            )
+        rows = None  # z of rows 0..i-1 after agent i - 1, [..., i, H]
+        for i in range(n):  # row i joins at agent i, with its policy action
+            own = policy_inputs[..., i : i + 1, :]
+            if rows is None:
+                carry, inputs = prefix[0], own
+            else:
+                carry = tuple(jnp.concatenate([r, p], axis=-2) for r, p in zip(rows, prefix[i]))
+                others = jnp.broadcast_to(buffer_inputs[..., i : i + 1, :], own.shape[:-2] + (i, own.shape[-1]))
+                inputs = jnp.concatenate([others, own], axis=-2)
+            rows = self.read(carry, inputs, None if active is None else active[..., i, None])
+        return self.phi_q(rows[1])[..., 0]
 
 
 def lstm_critic(settings: CDCSettings, action_size: int):
-    """(init, q, q_shared, per_agent) of the LSTM critic: one shared, or one per agent (a
+    """(init, q, q_shared, q_replaced, per_agent) of the LSTM critic: one shared, or one per agent (a
     leading agent axis on the parameters)."""
     if settings.shared_critic:
         module = SequenceCritic(settings.lstm_size)
@@ -213,6 +256,9 @@ def lstm_critic(settings: CDCSettings, action_size: int):
             # Every agent's critic is the same network: one pass for a joint action shared by all.
             value = module.apply(params, obs, actions[..., None, :, :], masks.get("active"))
             return jnp.broadcast_to(value, actions.shape[:-1])
+
+        def q_replaced(params, obs, buffer_actions, policy_actions, masks):
+            return module.apply(params, obs, buffer_actions, policy_actions, masks.get("active"), method="own_replaced")
 
     else:  # one LSTM per agent: agent i's evaluates row i of the joint actions
         module = nn.vmap(
@@ -226,14 +272,14 @@ def lstm_critic(settings: CDCSettings, action_size: int):
         def q(params, obs, joint_actions, masks):
             return module.apply(params, obs, joint_actions[..., :, None, :, :], masks.get("active"))[..., 0]
 
-        q_shared = None
+        q_shared = q_replaced = None
 
     def init(key, obs):
         n = obs.shape[-2]
         rows = (n, n, action_size) if settings.shared_critic else (n, 1, n, action_size)
         return module.init(key, obs, jnp.zeros(rows), None)
 
-    return init, q, q_shared, not settings.shared_critic
+    return init, q, q_shared, q_replaced, not settings.shared_critic
 
 
 def build(obs_dim: int, action_size: int, config: Any, settings: CDCSettings) -> ActorCritic:
@@ -247,10 +293,11 @@ def build(obs_dim: int, action_size: int, config: Any, settings: CDCSettings) ->
         return out, carry, {"heat_kernel": weights, "edge_weights": edges}
 
     if settings.cdc_critic == "lstm":
-        critic_init, q, q_shared, critic_per_agent = lstm_critic(settings, action_size)
+        critic_init, q, q_shared, q_replaced, critic_per_agent = lstm_critic(settings, action_size)
     else:
         critic = Critic(settings.cdc_hidden, config.share_params)
-        critic_init, q, q_shared = (lambda key, obs: critic.init(key, obs, action_size)), critic.q, None
+        critic_init, q = (lambda key, obs: critic.init(key, obs, action_size)), critic.q
+        q_shared = q_replaced = None
         critic_per_agent = not config.share_params
     return memoryless(
         actor_init=lambda key, obs: actor.init(key, obs),
@@ -261,6 +308,7 @@ def build(obs_dim: int, action_size: int, config: Any, settings: CDCSettings) ->
         critic_per_agent=critic_per_agent,
         messages=messages,
         q_shared=q_shared,
+        q_replaced=q_replaced,
     )
 
 

@@ -45,7 +45,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from marljax.losses import same_joint_action
+from marljax.losses import own_action_replaced, same_joint_action
 from marljax.networks import AgentMLP
 
 Masks = dict  # name -> array; {} where the environment reports none
@@ -82,6 +82,19 @@ class ActorCritic:
     """`(critic_params, obs, actions [..., N, A], masks) -> [..., N]`: every agent's value of one
     joint action, where that is cheaper than `q` of it repeated per agent (one critic shared by
     all, as CDC's); None computes it through `q`."""
+    execute: Callable[..., tuple[jax.Array, Any, Any]] | None = None
+    """`step` as the trained agents execute (evaluation, `messages`), where it differs from how
+    they act while training (When2Com thresholds its attention only at execution); None:
+    `step`."""
+    q_replaced: Callable[[Any, jax.Array, jax.Array, jax.Array, Masks], jax.Array] | None = None
+    """`(critic_params, obs, buffer_actions [..., N, A], policy_actions [..., N, A], masks) ->
+    [..., N]`: agent i's value with its own action from `policy_actions` and the others' from
+    `buffer_actions` (eq. 3.9), where that is cheaper than `q` of the N joint actions (CDC's
+    LSTM shares the prefix the rows have in common); None computes it through `q`."""
+
+    def execution_step(self, *args, **kwargs) -> tuple[jax.Array, Any, Any]:
+        """`step` at execution: `execute` where the algorithm has one."""
+        return (self.execute or self.step)(*args, **kwargs)
 
     def q_same(self, params: Any, obs: jax.Array, actions: jax.Array, masks: Masks) -> jax.Array:
         """Every agent's critic at the same joint action `[B, N, A]` (the TD target, the critic
@@ -90,10 +103,46 @@ class ActorCritic:
             return self.q_shared(params, obs, actions, masks)
         return self.q(params, obs, same_joint_action(actions), masks)
 
+    def q_own_replaced(
+        self, params: Any, obs: jax.Array, buffer_actions: jax.Array, policy_actions: jax.Array, masks: Masks
+    ) -> jax.Array:
+        """Agent i's critic with agent i's action from its policy, the others' from the buffer
+        (eq. 3.9, the deterministic policy gradient): `[B, N]`."""
+        if self.q_replaced is not None:
+            return self.q_replaced(params, obs, buffer_actions, policy_actions, masks)
+        return self.q(params, obs, own_action_replaced(buffer_actions, policy_actions), masks)
+
 
 @dataclasses.dataclass(frozen=True)
 class NoSettings:
     """An algorithm without settings of its own."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Communication:
+    """How an algorithm's agents share information (the columns of thesis tables 4.2 and
+    5.2), each field as this code does it; None where the question does not apply (no
+    exchange at all, or no messages to target or delay). Definitions, as tables 4.2 and 5.2
+    are read here (section 4.4.1, 5.3):
+
+    - `explicit`: the agents send something computed for the purpose (a message, an
+      encoding, a hidden state, a memory); implicit: the others' information reaches an
+      agent only through a centralised critic in training.
+    - `targeted`: a message reaches a selected subset of the agents, the rest getting a
+      weight of exactly zero; soft weights that are all positive are not.
+    - `aggregation`: how an agent combines what the others share.
+    - `graph_based`: the agents are the nodes of a graph the method builds and uses.
+    - `delayed`: what is sent at step t is read at step t + 1.
+    """
+
+    explicit: bool | None = None
+    targeted: bool | None = None
+    aggregation: str | None = None
+    graph_based: bool = False
+    delayed: bool | None = None
+
+
+CENTRALISED_CRITIC = Communication(explicit=False, aggregation="observation and action concatenation (critic)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +164,8 @@ class Algorithm:
     """`(config, settings) -> bool`: whether the trained actor parameters are independent of
     the number of agents, so that they run with any N (shared parameters that read N from
     the arrays, and no agent ids)."""
+    communication: Communication = Communication()
+    """How its agents share information (tables 4.2 and 5.2 are written from it)."""
     sequence_length: Callable[[Any], int] = lambda settings: 1
     """Transitions per replayed sample: 1 replays single transitions; L > 1 replays sequences
     of L, the carry recomputed over the first L - 1 (the burn-in)."""
