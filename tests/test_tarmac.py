@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from marljax.algorithms import tarmac
 from marljax.config import TrainConfig
@@ -84,3 +85,17 @@ def test_the_delayed_messages_train_the_senders_key_and_value_heads():
     grads = jax.jit(jax.grad(actions))(actor)["params"]
     for head in ("key", "value", "query"):
         assert float(jnp.abs(grads[head]["kernel"]).sum()) > 0, head
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"key_size": 0}, "key_size must be an integer >= 1"),
+        ({"value_size": 0}, "value_size must be an integer >= 1"),
+        ({"actor_hidden": ()}, "actor_hidden must be a non-empty tuple"),
+    ],
+)
+def test_bad_settings_are_refused_with_what_is_allowed(changes, message):
+    config = TrainConfig(env="formation_control", algo="tarmac", n_agents=3).replace(**changes)
+    with pytest.raises(ValueError, match=message):
+        make_trainer(config)

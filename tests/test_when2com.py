@@ -89,3 +89,17 @@ def test_inactive_agents_get_no_weight():
     _, weights = actor.apply(params, obs, jnp.array([True, True, False]))
     np.testing.assert_array_equal(np.asarray(weights)[:, 2], 0.0)
     np.testing.assert_allclose(np.asarray(weights).sum(-1), 1.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"match_size": 0}, "match_size must be an integer >= 1"),
+        ({"threshold": 1.0}, "threshold must be in \\[0, 1\\)"),
+        ({"actor_hidden": ()}, "actor_hidden must be a non-empty tuple"),
+    ],
+)
+def test_bad_settings_are_refused_with_what_is_allowed(changes, message):
+    config = TrainConfig(env="formation_control", algo="when2com", n_agents=3).replace(**changes)
+    with pytest.raises(ValueError, match=message):
+        make_trainer(config)

@@ -62,8 +62,6 @@ class STMARLSettings:
     """ST-MARL: replayed steps before the trained one, over which the LSTM state is recomputed."""
 
     def validate(self, config: Any) -> None:
-        if not config.actor_hidden:
-            raise ValueError("st_marl needs at least one actor_hidden layer (the encoder; its last width is the LSTM's)")
         if not is_integer(self.graph_heads) or self.graph_heads < 1 or config.actor_hidden[-1] % self.graph_heads:
             raise ValueError(
                 f"graph_heads must be an integer >= 1 that divides the last actor_hidden width {config.actor_hidden[-1]},"

@@ -53,8 +53,6 @@ class TarMACSettings:
     """TarMAC: the size of the message values."""
 
     def validate(self, config: Any) -> None:
-        if not config.actor_hidden:
-            raise ValueError("tarmac needs at least one actor_hidden layer (the last is h, the earlier ones the encoder)")
         for name in ("key_size", "value_size"):
             value = getattr(self, name)
             if not is_integer(value) or value < 1:

@@ -70,8 +70,6 @@ class When2ComSettings:
     fused one alone, as the reference code's decoder)."""
 
     def validate(self, config: Any) -> None:
-        if not config.actor_hidden:
-            raise ValueError("when2com needs at least one actor_hidden layer (the first is the value encoder)")
         if not is_integer(self.match_size) or self.match_size < 1:
             raise ValueError(f"match_size must be an integer >= 1, got {self.match_size!r}")
         if not 0.0 <= self.threshold < 1.0:
