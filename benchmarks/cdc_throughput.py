@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import functools
 import sys
 import time
 from pathlib import Path
@@ -38,7 +37,7 @@ from marljax.config import TrainConfig
 from marljax.train import make_trainer
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import best_time, machine, versions, write_results  # noqa: E402
+from common import best_time, frames_per_second, machine, versions, write_results  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).parent / "results" / "cdc.md"
 GRID_STEP, GRID_POINTS, THRESHOLD, BATCH = 0.05, 300, 0.05, 1024
@@ -59,19 +58,6 @@ def config(algo: str, n_agents: int, frames: int, **changes) -> TrainConfig:
         actor_hidden=(64, 64),
         critic_hidden=(64, 64),
     ).replace(**changes)
-
-
-def frames_per_second(cfg: TrainConfig) -> float:
-    """One evaluation period after the warm-up, compiled first; best of 2."""
-    trainer = make_trainer(cfg)
-    state = jax.block_until_ready(jax.jit(trainer.init)(jax.random.key(0)))
-    advance = jax.jit(functools.partial(trainer.advance, n_periods=1)).lower(state).compile()
-    seconds = []
-    for _ in range(2):
-        start = time.perf_counter()
-        jax.block_until_ready(advance(state))
-        seconds.append(time.perf_counter() - start)
-    return cfg.eval_every / min(seconds)
 
 
 def update_round_seconds(cfg: TrainConfig) -> float:

@@ -1,15 +1,17 @@
-"""What both benchmarks share: the machine's description, and writing the results."""
+"""What the benchmarks share: the machine's description, timing, and writing the results."""
 
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 
 import jax
 
 from marljax.report import machine
+from marljax.train import make_trainer
 
-__all__ = ["best_time", "machine", "parallel_env_runner", "quote_in_readme", "versions", "write_results"]
+__all__ = ["best_time", "frames_per_second", "machine", "parallel_env_runner", "quote_in_readme", "versions", "write_results"]
 
 README = Path(__file__).parent.parent / "README.md"
 
@@ -35,6 +37,23 @@ def best_time(fn, *args, repeats: int = 50) -> float:
         jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - start)
     return min(times)
+
+
+def frames_per_second(cfg, timings: dict | None = None) -> float:
+    """Training frames (collected transitions) per second over one evaluation period after
+    the warm-up, compiled first; best of 2. `timings` gets the compile's seconds."""
+    trainer = make_trainer(cfg)
+    state = jax.block_until_ready(jax.jit(trainer.init)(jax.random.key(0)))
+    start = time.perf_counter()
+    advance = jax.jit(functools.partial(trainer.advance, n_periods=1)).lower(state).compile()
+    if timings is not None:
+        timings["compile_seconds"] = time.perf_counter() - start
+    seconds = []
+    for _ in range(2):
+        start = time.perf_counter()
+        jax.block_until_ready(advance(state))
+        seconds.append(time.perf_counter() - start)
+    return cfg.eval_every / min(seconds)
 
 
 def parallel_env_runner(env, n_steps: int):

@@ -3,8 +3,7 @@
 
     python -m experiments.communication_features   # -> experiments/results/communication_features.md
 
-Each cell reads "ours (thesis's)"; a row of an algorithm not built yet holds the thesis's
-alone. The two thesis tables disagree with each other on ST-MARL (implicit in 4.2,
+Each cell reads "ours (thesis's)". The two thesis tables disagree with each other on ST-MARL (implicit in 4.2,
 explicit in 5.2) and When2Com (implicit, explicit and targeted); ours follow the
 definitions in `Communication`'s docstring, one answer per algorithm for both tables.
 """
@@ -66,11 +65,8 @@ def table_5_2_row(c: Communication) -> tuple[str, ...]:
 def table(title: str, header: tuple[str, ...], thesis: dict[str, tuple[str, ...]], row_of) -> str:
     lines = [f"## {title}", "", "| Algorithm | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
     for name, theirs in thesis.items():
-        if name in algorithms.ALGORITHMS:
-            ours = row_of(algorithms.ALGORITHMS[name].communication)
-            cells = [f"{o} ({t})" for o, t in zip(ours, theirs)]
-        else:
-            cells = [f"not built yet ({t})" for t in theirs]
+        ours = row_of(algorithms.get(name).communication)
+        cells = [f"{o} ({t})" for o, t in zip(ours, theirs)]
         lines.append(f"| {LABELS[name]} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

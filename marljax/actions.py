@@ -67,6 +67,12 @@ class ActionHead:
             noise = self.gaussian_sigma * eps
         return jnp.clip(jnp.tanh(out) + noise, -1.0, 1.0), noise
 
+    def expected(self, out: jax.Array) -> jax.Array:
+        """Deterministic, differentiable action vectors: the categorical probabilities (the
+        mean of the one-hot action executed) or the force. What an agent predicts of actions
+        (Intention Sharing's models)."""
+        return jnp.tanh(out) if self.continuous else jax.nn.softmax(out, axis=-1)
+
     def greedy(self, out: jax.Array) -> jax.Array:
         """Action vectors of the deterministic policy (evaluation)."""
         if self.continuous:

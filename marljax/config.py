@@ -10,7 +10,7 @@ chapter 3 networks: MADDPG actors of two hidden layers (512, 256), critics of th
 (256) and M = H = E = 200. The thesis schedule is 60,000 episodes of 100 steps.
 Each algorithm's own settings are a nested dataclass named after it (`config.md_maddpg`,
 `config.commnet`, `config.maac`, `config.cdc`, `config.when2com`, `config.tarmac`,
-`config.st_marl`), checked by the algorithm and only when it runs; on the
+`config.st_marl`, `config.intention_sharing`), checked by the algorithm and only when it runs; on the
 command line they keep their plain names (`--memory-size 32`), shown in a group per
 algorithm. `config.replace(memory_size=32)` routes a setting to its group, and
 `TrainConfig.from_dict` reads config.json records of either layout (the flat one of runs
@@ -36,6 +36,7 @@ from envs.core.environment import is_integer
 from marljax.algorithms.cdc import CDCSettings
 from marljax.algorithms.commnet import CommNetSettings
 from marljax.algorithms.common import NoSettings
+from marljax.algorithms.intention_sharing import IntentionSharingSettings
 from marljax.algorithms.maac import MAACSettings
 from marljax.algorithms.memory import MemorySettings
 from marljax.algorithms.st_marl import STMARLSettings
@@ -119,6 +120,8 @@ class TrainConfig:
     """When2Com's own settings."""
     st_marl: STMARLSettings = STMARLSettings()
     """ST-MARL's own settings."""
+    intention_sharing: IntentionSharingSettings = IntentionSharingSettings()
+    """Intention Sharing's own settings."""
 
     gumbel_temperature: float = 1.0
     """Temperature of the Gumbel-Softmax relaxation (discrete actions)."""

@@ -3,8 +3,9 @@
 An `Objective` gives the critics' TD targets and the actors' losses; the learner
 (`marljax.train`) fits every critic to its target by the mean squared TD error (eq. 3.10,
 over the agents that act), steps the actors on their loss, then steps each auxiliary loss
-of the networks (`ActorCritic.auxiliary`: models with their own parameters and optimisers,
-such as Intention Sharing's environment and opponent models) and moves the targets.
+of the networks (`ActorCritic.auxiliary`: models inside the actor parameters with losses and
+optimisers of their own, such as Intention Sharing's environment and action models) and
+moves the targets.
 
 The losses see a minibatch as a `Replay`: the trained transitions and two functions that
 recompute the actors' outputs with given parameters, at the stored observation and at the
@@ -55,16 +56,36 @@ class Replay:
 
 @dataclasses.dataclass(frozen=True)
 class Auxiliary:
-    """A loss over its own group of parameters, with its own optimiser."""
+    """A model trained beside the actors on a loss of its own, with its own optimiser.
+
+    Its parameters are `actor_params[name]` (the actor parameters are then a dict, which the
+    algorithm's `init` fills): the actors may read the model to act, as Intention Sharing's
+    agents imagine their next step with their environment model, and a saved actor holds
+    everything the agents need. The actor loss does not train it (the actor optimiser
+    steps the other entries), this loss does, and the targets average it with the rest."""
 
     name: str
-    init: Callable[[jax.Array, jax.Array], Any]
-    """`(key, obs [N, D]) -> params`."""
-    loss: Callable[[Any, Any, Replay, jax.Array], tuple[jax.Array, dict]]
-    """`(params, actor_params, replay, key) -> (scalar loss, metrics)`."""
+    loss: Callable[[Any, Replay, jax.Array], tuple[jax.Array, dict]]
+    """`(actor_params, replay, key) -> (scalar loss, metrics)`, differentiated with respect to
+    `actor_params[name]` only; a target computed by actors that read the model stops its
+    gradient (`jax.lax.stop_gradient`)."""
     learning_rate: float
     per_agent: bool = False
     """Whether its parameters carry a leading agent axis (one optimiser per agent)."""
+
+
+def split_models(models: tuple[Auxiliary, ...], actor_params: Any) -> tuple[Any, dict]:
+    """(the actors' own parameters, {name: each auxiliary model's}); with no models, the
+    actor parameters as they are."""
+    if not models:
+        return actor_params, {}
+    names = {model.name for model in models}
+    return {k: v for k, v in actor_params.items() if k not in names}, {k: actor_params[k] for k in names}
+
+
+def join_models(own: Any, models: dict) -> Any:
+    """`split_models` undone."""
+    return {**own, **models} if models else own
 
 
 @dataclasses.dataclass(frozen=True)

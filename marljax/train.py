@@ -119,8 +119,7 @@ class TrainState:
     episodes: jax.Array  # episodes finished
     updates: jax.Array  # update rounds done
     masks: Any = dataclasses.field(default_factory=dict)  # [B, ...]: the masks of obs
-    auxiliary: Any = dataclasses.field(default_factory=dict)  # name -> the parameters of an auxiliary model
-    auxiliary_opt: Any = dataclasses.field(default_factory=dict)  # name -> its optimiser state
+    auxiliary_opt: Any = dataclasses.field(default_factory=dict)  # name -> an auxiliary model's optimiser state
     best_actor: Any = None  # the actor parameters at the end of the period of the highest train_return
     best_return: Any = None  # []: that train_return; -inf until a period finishes an exploration episode
 
@@ -351,32 +350,38 @@ def update_critic(learner: Learner, state: TrainState, batch: objectives.Replay,
 
 
 def update_actor(learner: Learner, state: TrainState, batch: objectives.Replay, key: jax.Array) -> tuple[TrainState, dict]:
-    """One step of every actor through the state's critics."""
+    """One step of every actor through the state's critics (of the actors' own parameters:
+    the auxiliary models inside them train on their own losses only)."""
     networks, objective = learner.networks, learner.algorithm.objective
+    own, models = objectives.split_models(networks.auxiliary, state.actor)
 
     def loss(params):
-        per_agent = objective.actor_loss(networks, learner.head, batch, params, state.critic, key, state.hparams)
+        actor = objectives.join_models(params, models)
+        per_agent = objective.actor_loss(networks, learner.head, batch, actor, state.critic, key, state.hparams)
         return jnp.sum(per_agent), per_agent
 
-    (_, actor_losses), grads = jax.value_and_grad(loss, has_aux=True)(state.actor)
-    actor, actor_opt = _optimize(
-        learner.config, grads, state.actor_opt, state.actor, state.hparams.lr_actor, networks.actor_per_agent
-    )
+    (_, actor_losses), grads = jax.value_and_grad(loss, has_aux=True)(own)
+    own, actor_opt = _optimize(learner.config, grads, state.actor_opt, own, state.hparams.lr_actor, networks.actor_per_agent)
+    actor = objectives.join_models(own, models)
     return state.replace(actor=actor, actor_opt=actor_opt), {"actor_loss": jnp.mean(actor_losses)}
 
 
 def update_auxiliary(learner: Learner, state: TrainState, batch: objectives.Replay, key: jax.Array) -> tuple[TrainState, dict]:
-    """One step of each auxiliary model on its own loss, with its own optimiser."""
-    params, opt_states, metrics = dict(state.auxiliary), dict(state.auxiliary_opt), {}
+    """One step of each auxiliary model (`actor_params[name]`) on its own loss, with its own
+    optimiser, against the actors as the actor step left them."""
+    actor, opt_states, metrics = state.actor, dict(state.auxiliary_opt), {}
     for index, model in enumerate(learner.networks.auxiliary):
-        (_, model_metrics), grads = jax.value_and_grad(model.loss, has_aux=True)(
-            params[model.name], state.actor, batch, jax.random.fold_in(key, index)
+
+        def loss(params, model=model, actor=actor, index=index):
+            return model.loss({**actor, model.name: params}, batch, jax.random.fold_in(key, index))
+
+        (_, model_metrics), grads = jax.value_and_grad(loss, has_aux=True)(actor[model.name])
+        params, opt_states[model.name] = _optimize(
+            learner.config, grads, opt_states[model.name], actor[model.name], model.learning_rate, model.per_agent
         )
-        params[model.name], opt_states[model.name] = _optimize(
-            learner.config, grads, opt_states[model.name], params[model.name], model.learning_rate, model.per_agent
-        )
+        actor = {**actor, model.name: params}
         metrics.update({f"{model.name}_{name}": value for name, value in model_metrics.items()})
-    return state.replace(auxiliary=params, auxiliary_opt=opt_states), metrics
+    return state.replace(actor=actor, auxiliary_opt=opt_states), metrics
 
 
 def update_targets(state: TrainState) -> TrainState:
@@ -542,16 +547,14 @@ def init(learner: Learner, key: jax.Array, hparams: HyperParams | None = None) -
     obs, env_state = learner.venv.reset(key_env)
     actor, critic = networks.init(key_net, obs[0])
     masks = env_masks(learner.venv, env_state)
-    auxiliary = {
-        model.name: model.init(jax.random.fold_in(key_net, index + 1), obs[0]) for index, model in enumerate(networks.auxiliary)
-    }
+    own, models = objectives.split_models(networks.auxiliary, actor)
     example = example_transition(learner, actor, obs[0], jax.tree.map(lambda x: x[0], masks))
     state = TrainState(
         actor=actor,
         critic=critic,
         target_actor=actor,
         target_critic=critic,
-        actor_opt=_opt_init(config, actor, networks.actor_per_agent),
+        actor_opt=_opt_init(config, own, networks.actor_per_agent),
         critic_opt=_opt_init(config, critic, networks.critic_per_agent),
         buffer=learner.buffer.init(example),
         env_state=env_state,
@@ -565,8 +568,7 @@ def init(learner: Learner, key: jax.Array, hparams: HyperParams | None = None) -
         episodes=jnp.zeros((), jnp.int32),
         updates=jnp.zeros((), jnp.int32),
         masks=masks,
-        auxiliary=auxiliary,
-        auxiliary_opt={model.name: _opt_init(config, auxiliary[model.name], model.per_agent) for model in networks.auxiliary},
+        auxiliary_opt={model.name: _opt_init(config, models[model.name], model.per_agent) for model in networks.auxiliary},
         best_actor=actor,
         best_return=jnp.full((), -jnp.inf),
     )

@@ -8,7 +8,16 @@ from pathlib import Path
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
-SCRIPTS = ("common", "env_throughput", "train_throughput", "memory_cost", "before_after", "swarm_throughput")
+SCRIPTS = (
+    "common",
+    "env_throughput",
+    "train_throughput",
+    "memory_cost",
+    "before_after",
+    "swarm_throughput",
+    "cdc_throughput",
+    "algorithm_throughput",
+)
 
 
 @pytest.mark.parametrize("script", SCRIPTS[1:])

@@ -30,8 +30,8 @@ def test_messages_and_actions_equal_a_hand_computation_for_three_agents():
     with jax.enable_x64(True):
         actor = cdc.CDCActor(SMALL, 5)
         obs = jax.random.normal(jax.random.key(0), (3, 6), jnp.float64)
-        params = actor.init(jax.random.key(1), obs)
-        out, weights, edges = actor.apply(params, obs)
+        params = jax.jit(actor.init)(jax.random.key(1), obs)
+        out, weights, edges = jax.jit(actor.apply)(params, obs)
         p = params["params"]
         o = np.asarray(obs)
         pairs = np.concatenate([np.repeat(o[:, None], 3, 1), np.repeat(o[None], 3, 0)], -1)  # [u, v] = [o_u, o_v]
@@ -48,22 +48,22 @@ def test_messages_and_actions_equal_a_hand_computation_for_three_agents():
 def test_the_graph_is_symmetric_and_self_pairs_are_a_setting():
     obs = jax.random.normal(jax.random.key(2), (5, 6))
     actor = cdc.CDCActor(SMALL, 5)
-    params = actor.init(jax.random.key(3), obs)
-    _, weights, edges = actor.apply(params, obs)
+    params = jax.jit(actor.init)(jax.random.key(3), obs)
+    _, weights, edges = jax.jit(actor.apply)(params, obs)
     np.testing.assert_allclose(edges, edges.T, atol=1e-6)
     np.testing.assert_allclose(weights, weights.T, atol=1e-5)
     assert bool(jnp.all(jnp.diagonal(weights) > 0))
     no_self = cdc.CDCActor(cdc.CDCSettings(cdc_hidden=(8,), message_size=4, self_pairs=False), 5)
-    _, weights, edges = no_self.apply(params, obs)
+    _, weights, edges = jax.jit(no_self.apply)(params, obs)
     assert bool(jnp.all(jnp.diagonal(edges) == 0)) and bool(jnp.all(jnp.diagonal(weights) == 0))
 
 
 def test_ablations_weight_messages_as_section_4_6_says():
     obs = jax.random.normal(jax.random.key(4), (4, 6))
     base = cdc.CDCActor(SMALL, 5)
-    params = base.init(jax.random.key(5), obs)
+    params = jax.jit(base.init)(jax.random.key(5), obs)
     weights = {
-        name: cdc.CDCActor(cdc.CDCSettings(cdc_hidden=(8,), message_size=4, aggregation=name), 5).apply(params, obs)[1]
+        name: jax.jit(cdc.CDCActor(cdc.CDCSettings(cdc_hidden=(8,), message_size=4, aggregation=name), 5).apply)(params, obs)[1]
         for name in ("softmax", "mean", "nearest")
     }
     np.testing.assert_allclose(jnp.sum(weights["softmax"], axis=-1), 1.0, rtol=1e-6)
@@ -76,22 +76,22 @@ def test_ablations_weight_messages_as_section_4_6_says():
         np.testing.assert_allclose(np.asarray(weights["nearest"][u])[list(nearest)], 0.5)
     # "none": MADDPG's actor on the agent's own observation (figure 4.10's MADDPG + LSTM critic).
     alone = cdc.CDCActor(cdc.CDCSettings(cdc_hidden=(8,), aggregation="none"), 5)
-    params = alone.init(jax.random.key(6), obs)
-    out = alone.apply(params, obs)[0]
-    moved = alone.apply(params, obs.at[1:].add(3.0))[0]
+    params, apply = jax.jit(alone.init)(jax.random.key(6), obs), jax.jit(alone.apply)
+    out = apply(params, obs)[0]
+    moved = apply(params, obs.at[1:].add(3.0))[0]
     np.testing.assert_array_equal(out[0], moved[0])
 
 
 def test_inactive_agents_neither_send_nor_receive():
     obs = jax.random.normal(jax.random.key(7), (4, 6))
     actor = cdc.CDCActor(SMALL, 5)
-    params = actor.init(jax.random.key(8), obs)
+    params, apply = jax.jit(actor.init)(jax.random.key(8), obs), jax.jit(actor.apply)
     active = jnp.array([True, True, False, True])
-    out, weights, edges = actor.apply(params, obs, active)
+    out, weights, edges = apply(params, obs, active)
     assert bool(jnp.all(weights[2] == 0)) and bool(jnp.all(weights[:, 2] == 0)) and bool(jnp.all(edges[:, 2] == 0))
     # The others act as if agent 2 were not there.
     rest = jnp.array([0, 1, 3])
-    alone, _, _ = actor.apply(params, obs[rest])
+    alone, _, _ = apply(params, obs[rest])
     np.testing.assert_allclose(out[rest], alone, rtol=1e-5, atol=1e-6)
 
 
@@ -99,15 +99,15 @@ def test_lstm_critic_reads_the_agents_in_order_and_skips_inactive_ones():
     critic = cdc.SequenceCritic(8)
     obs = jax.random.normal(jax.random.key(9), (2, 4, 6))
     joint = jax.nn.one_hot(jax.random.randint(jax.random.key(10), (2, 3, 4), 0, 5), 5)  # 3 joint actions
-    params = critic.init(jax.random.key(11), obs[0], joint[0])
-    q = critic.apply(params, obs, joint)
+    params, apply = jax.jit(critic.init)(jax.random.key(11), obs[0], joint[0]), jax.jit(critic.apply)
+    q = apply(params, obs, joint)
     assert q.shape == (2, 3)
-    swapped = critic.apply(params, obs[:, ::-1], joint[..., ::-1, :])
+    swapped = apply(params, obs[:, ::-1], joint[..., ::-1, :])
     assert not np.allclose(q, swapped)  # a sequence model: the order is part of the input
     active = jnp.array([True, False, True, True])
-    masked = critic.apply(params, obs, joint, jnp.broadcast_to(active, (2, 4)))
+    masked = apply(params, obs, joint, jnp.broadcast_to(active, (2, 4)))
     keep = jnp.array([0, 2, 3])
-    np.testing.assert_allclose(masked, critic.apply(params, obs[:, keep], joint[..., keep, :]), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(masked, apply(params, obs[:, keep], joint[..., keep, :]), rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("shared", [True, False])
@@ -118,11 +118,11 @@ def test_q_same_equals_q_of_the_repeated_joint_action(shared):
     trainer = make_trainer(config)
     obs = jax.random.normal(jax.random.key(12), (2, 3, 6))
     actions = jax.nn.one_hot(jnp.array([[0, 1, 2], [3, 4, 0]]), 5)
-    _, critic = trainer.networks.init(jax.random.key(13), obs[0])
+    networks = trainer.networks
+    _, critic = jax.jit(networks.init)(jax.random.key(13), obs[0])
     repeated = jnp.broadcast_to(actions[:, None], (2, 3, 3, 5))
-    np.testing.assert_allclose(
-        trainer.networks.q_same(critic, obs, actions, {}), trainer.networks.q(critic, obs, repeated, {}), rtol=1e-6
-    )
+    both = jax.jit(lambda critic: (networks.q_same(critic, obs, actions, {}), networks.q(critic, obs, repeated, {})))
+    np.testing.assert_allclose(*both(critic), rtol=1e-6)
     assert trainer.networks.critic_per_agent == (not shared)
 
 
@@ -138,7 +138,7 @@ def test_the_shared_prefix_policy_gradient_equals_q_of_the_replaced_joint_action
     obs = jax.random.normal(keys[0], (3, n_agents, 6))
     buffer = jax.nn.one_hot(jax.random.randint(keys[1], (3, n_agents), 0, 5), 5)
     policy = jax.nn.softmax(jax.random.normal(keys[2], (3, n_agents, 5)))
-    _, critic = networks.init(keys[3], obs[0])
+    _, critic = jax.jit(networks.init)(keys[3], obs[0])
     for masks in ({}, {"active": jnp.arange(n_agents) != 1}):
 
         def loss(critic, policy, route):

@@ -15,6 +15,7 @@ from experiments import cells
 from experiments.chapter4 import __main__ as chapter4
 from experiments.chapter4 import analysis, budgets
 from experiments.chapter4 import thesis_numbers as thesis
+from marljax import algorithms
 from marljax.config import derive
 from marljax.sweep import config_seeds
 from tests.thesis_text import parse_cell, printed_rows, thesis_lines
@@ -63,7 +64,7 @@ def test_table_4_1_reports_the_best_model_beside_the_thesis(results):
     assert "Budget `smoke`" in table and "## Formation Control" in table and "## Line Control" not in table
     assert f"| DDPG | {best(record, 'return')} (-39.43 ± 12.37) | {best(record, 'time_to_solve')} (50.00 ± 0.00) |" in table
     assert "| MADDPG | — (-19.86 ± 6.04) |" in table  # built, not asked for
-    assert "| ST-MARL | not built yet (-20.24 ± 3.00) |" in table
+    assert "| IS | — (-18.72 ± 3.43) |" in table
     final = record["metrics"]["return"]
     assert f"| Formation Control N = 4 | DDPG | {best(record, 'return')} | {final['mean']:.2f} ± {final['std']:.2f} |" in table
 
@@ -115,9 +116,9 @@ def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
     allowed = "navigation_control, formation_control, line_control, pack_control"
     with pytest.raises(SystemExit, match=f"unknown envs \\['nowhere'\\]; allowed: {allowed}"):
         chapter4.main("table-4-1", "smoke", envs=("nowhere",), results_dir=tmp_path)
-    with pytest.raises(
-        SystemExit, match="unknown algos \\['qmix'\\]; allowed: ddpg, maddpg, commnet, maac, st_marl, when2com, tarmac, cdc"
-    ):
+    allowed = ", ".join(chapter4.ALGORITHMS)  # table 4.1's nine, in its order
+    assert allowed == "ddpg, maddpg, commnet, maac, st_marl, when2com, tarmac, intention_sharing, cdc"
+    with pytest.raises(SystemExit, match=f"unknown algos \\['qmix'\\]; allowed: {allowed}"):
         chapter4.main("table-4-1", "smoke", algos=("qmix",), results_dir=tmp_path)
     with pytest.raises(SystemExit, match="unknown agents \\[12\\]; allowed: 3, 4, 5, 6, 7, 8, 10"):
         chapter4.main("table-4-1", "smoke", agents=(12,), results_dir=tmp_path)
@@ -170,7 +171,7 @@ def test_the_thesis_numbers_have_their_shapes_and_repeat_where_the_runs_are_the_
     for (env, _), rows in thesis.TABLE_4_1.items():
         assert list(rows) == list(thesis.THESIS_ALGORITHMS)
         assert all(tuple(cell) == thesis.ENV_METRICS[env] for cell in rows.values())
-    assert set(chapter4.ALGORITHMS) <= set(thesis.THESIS_ALGORITHMS) and list(thesis.TABLE_4_3) == [3, 4, 5, 6, 7, 8]
+    assert all(a in algorithms.ALGORITHMS for a in chapter4.ALGORITHMS) and list(thesis.TABLE_4_3) == [3, 4, 5, 6, 7, 8]
     for algo in ("ddpg", "cdc"):
         assert thesis.TABLE_4_3[4][algo] == thesis.TABLE_4_1["pack_control", 4][algo]["distance"]
     default, cdc = thesis.TABLE_4_5[thesis.DEFAULT_THRESHOLD], thesis.TABLE_4_1[thesis.THRESHOLD_SETTING]["cdc"]

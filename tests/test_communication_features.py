@@ -9,10 +9,10 @@ def test_the_committed_tables_are_those_the_code_writes():
     assert features.OUT.read_text() == features.features(), "run: python -m experiments.communication_features"
 
 
-def test_every_built_thesis_algorithm_declares_how_it_communicates():
+def test_every_thesis_algorithm_declares_how_it_communicates():
     for name in set(features.TABLE_4_2) | set(features.TABLE_5_2):
-        if name in algorithms.ALGORITHMS and name != "ddpg":
-            assert algorithms.ALGORITHMS[name].communication.aggregation, name
+        if name != "ddpg":
+            assert algorithms.get(name).communication.aggregation, name
     assert algorithms.ALGORITHMS["ddpg"].communication == algorithms.Communication()
     # The two ways of weighing messages the tables tell apart: hard selection targets, soft does not.
     assert algorithms.ALGORITHMS["when2com"].communication.targeted

@@ -15,7 +15,7 @@ from tests import conftest, toys
 # Chapter 4's comparison methods run here in make test-slow (TarMAC's and ST-MARL's trainers take
 # a minute to compile; toy_delayed and toy_recurrent run their contracts in `make test`), to keep
 # `make test` under 15 minutes.
-SLOW = {"tarmac", "when2com", "st_marl"}
+SLOW = {"tarmac", "when2com", "st_marl", "intention_sharing"}
 NAMES = [pytest.param(name, marks=pytest.mark.slow) if name in SLOW else name for name in [*algorithms.ALGORITHMS, *toys.TOYS]]
 TINY = (
     conftest.TINY.replace(n_agents=3, total_steps=900, learning_starts=300, eval_every=600, buffer_size=1_000)
@@ -23,6 +23,7 @@ TINY = (
     .replace(embedding_size=4, context_size=4, memory_size=4, action_hidden=(8,), attention_heads=2)
     .replace(cdc_hidden=(8,), message_size=4, lstm_size=8, grid_points=20)  # CDC's
     .replace(key_size=4, value_size=4, match_size=4)  # TarMAC's, When2Com's
+    .replace(intention_size=4, trajectory_key_size=4, model_hidden=(8,))  # Intention Sharing's
 )
 
 
@@ -111,10 +112,16 @@ def test_finite_gradients_reach_every_parameter_group(name):
     replay = trainer.replay(batch_of(trainer, state))
     key = jax.random.key(2)
     actor_loss, critic_loss = summed_losses(trainer, state, replay, key)
-    assert _every_leaf_moves(jax.jit(jax.grad(actor_loss))(state.actor)) == [], "actor"  # message heads included
+    own, models = objectives.split_models(trainer.networks.auxiliary, state.actor)
+
+    def own_loss(params):  # the actor loss trains the actors' own parameters, not the models inside them
+        return actor_loss(objectives.join_models(params, models))
+
+    assert _every_leaf_moves(jax.jit(jax.grad(own_loss))(own)) == [], "actor"  # message heads included
     assert _every_leaf_moves(jax.jit(jax.grad(critic_loss))(state.critic)) == [], "critic"
     for model in trainer.networks.auxiliary:
-        grads = jax.jit(jax.grad(lambda p, model=model: model.loss(p, state.actor, replay, key)[0]))(state.auxiliary[model.name])
+        model_grad = jax.jit(jax.grad(lambda p, model=model: model.loss({**state.actor, model.name: p}, replay, key)[0]))
+        grads = model_grad(models[model.name])
         assert _every_leaf_moves(grads) == [], model.name
 
 
@@ -127,8 +134,8 @@ def test_the_toys_train_with_masks_and_sequences():
 
 
 COUNT_FREE = [
-    ("commnet", {"agent_ids": False}),
     ("cdc", {}),
+    pytest.param("commnet", {"agent_ids": False}, marks=pytest.mark.slow),  # the same contract as CDC's
     pytest.param("tarmac", {}, marks=pytest.mark.slow),  # the delayed contract, which toy_delayed also runs
     pytest.param("when2com", {}, marks=pytest.mark.slow),
     pytest.param("st_marl", {}, marks=pytest.mark.slow),

@@ -70,7 +70,9 @@ def test_laplacian_and_the_grid_against_scipy_expm():
 
 # "expm" shares everything but its step kernel with "taylor": its slower cases run in make test-slow.
 SLOW_EXPM = pytest.param("expm", marks=pytest.mark.slow)
-PLAIN_LOOP_CASES = [(m, step) for m in ("taylor", "eigh") for step in (0.05, 1.0)]
+# Each route and each grid step once in make test; the other pairs in make test-slow.
+PLAIN_LOOP_CASES = [("taylor", 0.05), ("eigh", 1.0)]
+PLAIN_LOOP_CASES += [pytest.param(m, step, marks=pytest.mark.slow) for m, step in (("taylor", 1.0), ("eigh", 0.05))]
 PLAIN_LOOP_CASES += [pytest.param("expm", step, marks=pytest.mark.slow) for step in (0.05, 1.0)]
 
 

@@ -1,5 +1,6 @@
-"""MADDPG, MD-MADDPG, TarMAC and When2Com learn Cooperative Navigation with two agents within a CI budget,
-and a learner with a broken critic target does not pass the same bar."""
+"""MADDPG and MD-MADDPG learn Cooperative Navigation with two agents within a CI budget, and a
+learner with a broken critic target does not pass the same bar (chapter 4's communication
+methods on the same schedule and bar: tests/test_learning_communication.py)."""
 
 import jax
 import jax.numpy as jnp
@@ -65,20 +66,6 @@ def test_md_maddpg_learns_cooperative_navigation(bar):
         action_hidden=(64,),
     )
     returns = learned_return(config)
-    assert (returns > threshold).all(), f"learned {returns}, bar {threshold:.1f} (scripted {scripted:.1f}, random {random:.1f})"
-
-
-def test_tarmac_learns_cooperative_navigation(bar):
-    """Delayed key-query messages (section 4.4.1's TarMAC), the same schedule and bar."""
-    threshold, scripted, random = bar
-    returns = learned_return(CONFIG.replace(algo="tarmac"))
-    assert (returns > threshold).all(), f"learned {returns}, bar {threshold:.1f} (scripted {scripted:.1f}, random {random:.1f})"
-
-
-def test_when2com_learns_cooperative_navigation(bar):
-    """Encodings weighted by thresholded attention at execution (section 4.4.1's When2Com)."""
-    threshold, scripted, random = bar
-    returns = learned_return(CONFIG.replace(algo="when2com"))
     assert (returns > threshold).all(), f"learned {returns}, bar {threshold:.1f} (scripted {scripted:.1f}, random {random:.1f})"
 
 

@@ -19,7 +19,7 @@ def agent_pixels(frame: np.ndarray, color) -> int:
 
 @pytest.mark.parametrize("name", envs.names())
 def test_any_episode_renders_to_a_gif(name, tmp_path):
-    env = envs.make(name)
+    env = envs.make(name, max_steps=50)  # 50 frames: Waterworld's 500-step episodes take 50 s to draw
     states = envs.record_episode(env, jax.random.key(0), "scripted")
     path = envs.save_gif(env, states, tmp_path / f"{name}.gif")
     with Image.open(path) as gif:

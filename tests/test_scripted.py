@@ -9,8 +9,17 @@ import envs
 N_EPISODES = 64
 
 
-@pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
-@pytest.mark.parametrize("name", envs.names())
+# Cooperative Navigation's variants take continuous actions as cn does: those cases run in
+# make test-slow.
+CN_VARIANTS = ("po_cn", "sync_cn", "sequential_cn", "swapping_cn")
+CASES = [
+    pytest.param(name, continuous, id=f"{name}-{'continuous' if continuous else 'discrete'}", marks=marks)
+    for name in envs.names()
+    for continuous, marks in ((False, ()), (True, pytest.mark.slow if name in CN_VARIANTS else ()))
+]
+
+
+@pytest.mark.parametrize(("name", "continuous"), CASES)
 def test_scripted_policy_beats_random(name, continuous):
     kind = "continuous" if continuous else "discrete"
     if kind not in envs.make(name).action_kinds:

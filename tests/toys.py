@@ -43,12 +43,13 @@ def build_delayed(obs_dim: int, action_size: int, config: Any, settings: Any) ->
     model = MLP((8,), obs_dim)
 
     def init(key, obs):
-        keys = jax.random.split(key, 3)
+        keys = jax.random.split(key, 4)
         n = obs.shape[-2]
         received = jnp.zeros((n, MESSAGE))
         params = {
             "sender": sender.init(keys[0], obs, received),
             "actor": actor.init(keys[1], jnp.concatenate([obs, received], -1)),
+            "model": model.init(keys[3], jnp.concatenate([obs, jnp.zeros(obs.shape[:-1] + (action_size,))], -1)),
         }
         return params, critic.init(keys[2], obs, action_size)
 
@@ -58,16 +59,13 @@ def build_delayed(obs_dim: int, action_size: int, config: Any, settings: Any) ->
     def act(params, obs, messages, masks):
         return actor.apply(params["actor"], jnp.concatenate([obs, _mean_of_active(messages, masks)], -1))
 
-    def model_loss(params, actor_params, replay, key):
+    def model_loss(params, replay, key):
         batch = replay.batch
-        predicted = batch.obs + model.apply(params, jnp.concatenate([batch.obs, batch.action], -1))
+        predicted = batch.obs + model.apply(params["model"], jnp.concatenate([batch.obs, batch.action], -1))
         loss = jnp.mean((predicted - batch.next_obs) ** 2)
         return loss, {"loss": loss}
 
-    def model_init(key, obs):
-        return model.init(key, jnp.concatenate([obs, jnp.zeros(obs.shape[:-1] + (action_size,))], -1))
-
-    auxiliary = objectives.Auxiliary("model", model_init, model_loss, learning_rate=1e-3)
+    auxiliary = objectives.Auxiliary("model", model_loss, learning_rate=1e-3)
     return delayed_messages(
         obs_dim,
         init,

@@ -13,7 +13,7 @@ ablations on Formation Control N = 4), table-4-5 (CDC's heat-kernel threshold s)
 Every cell is one vmapped program over the budget's seeds, and the tables report the best
 model by training reward (section 4.4.1). Results go to experiments/results/chapter4/<budget>/
 beside the thesis's numbers; a cell already there is not trained again (delete its files
-to redo it). Algorithms not built yet are rows marked so, with the thesis's numbers.
+to redo it).
 """
 
 from __future__ import annotations
@@ -31,16 +31,14 @@ from experiments import cells
 from experiments.chapter4 import analysis, budgets
 from experiments.chapter4 import thesis_numbers as thesis
 from experiments.communication import play_messages
-from marljax import algorithms, report
+from marljax import report
 from marljax.sweep import evaluate_seeds, evaluation_keys
 from marljax.train import make_trainer
 
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter4"
 
-#: Ours, in table 4.1's order; IS joins as it is built (its name in
-#: `thesis.THESIS_ALGORITHMS`). A thesis algorithm not here, or here but not registered in
-#: `marljax.algorithms` yet, is a row of table 4.1 marked "not built yet".
-ALGORITHMS: tuple[str, ...] = ("ddpg", "maddpg", "commnet", "maac", "st_marl", "when2com", "tarmac", "cdc")
+#: Ours, in table 4.1's order: the nine of the table, each registered in `marljax.algorithms`.
+ALGORITHMS: tuple[str, ...] = thesis.THESIS_ALGORITHMS
 ENVS: tuple[str, ...] = tuple(thesis.ENV_LABELS)
 TEST_AGENTS: tuple[int, ...] = tuple(thesis.TABLE_4_3)  # table 4.3's 3 to 8
 AGENTS: tuple[int, ...] = tuple(sorted({n for _, n in thesis.SETTINGS} | set(TEST_AGENTS)))
@@ -67,11 +65,6 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
 }
 #: Table 4.5: threshold -> CDC's settings; the thesis's 0.05 is CDC's default (table 4.1's cell).
 THRESHOLDS: dict[float, dict] = {s: {} if s == thesis.DEFAULT_THRESHOLD else {"heat_threshold": s} for s in thesis.TABLE_4_5}
-
-
-def built(algo: str) -> bool:
-    """Whether the algorithm is registered in marljax (TarMAC, When2Com, ... join as they land)."""
-    return algo in algorithms.ALGORITHMS
 
 
 def label(setting: tuple[str, int]) -> str:
@@ -112,11 +105,8 @@ class Experiment:
     def selected(self, settings: tuple[tuple[str, int], ...] = thesis.SETTINGS) -> list[tuple[str, int]]:
         return [(env, n) for env, n in settings if env in self.envs and n in self.agents]
 
-    def cell(self, setting: tuple[str, int], algo: str, tag: str = "", **changes) -> dict | None:
-        """The record of `algo` on `setting`, trained unless it is there; None where the
-        algorithm is not built yet."""
-        if not built(algo):
-            return None
+    def cell(self, setting: tuple[str, int], algo: str, tag: str = "", **changes) -> dict:
+        """The record of `algo` on `setting`, trained unless it is there."""
         env, n_agents = setting
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
         return cells.run_cell(self.out, name, self.budget.config(env, n_agents, algo, **changes), same_config=True)
@@ -163,21 +153,14 @@ class Experiment:
             columns = []
             for setting in (s for s in settings if s[0] == env):
                 columns += [((setting, m), f"N = {setting[1]}: {thesis.METRIC_LABELS[m]}") for m in thesis.ENV_METRICS[env]]
-                for algo in thesis.THESIS_ALGORITHMS:
+                for algo in ALGORITHMS:
                     theirs.setdefault(algo, {}).update({(setting, m): c for m, c in thesis.TABLE_4_1[setting][algo].items()})
-                    if algo in ALGORITHMS and algo not in self.algos:
+                    if algo not in self.algos:
                         continue  # not asked for: "—"
-                    record = self.cell(setting, algo) if algo in ALGORITHMS else None
-                    cells_of = (
-                        {(setting, m): c for m, c in ours(record, thesis.ENV_METRICS[env]).items()}
-                        if record is not None
-                        else {(setting, m): analysis.NOT_BUILT for m in thesis.ENV_METRICS[env]}
-                    )
-                    mine.setdefault(algo, {}).update(cells_of)
+                    record = self.cell(setting, algo)
+                    mine.setdefault(algo, {}).update({(setting, m): c for m, c in ours(record, thesis.ENV_METRICS[env]).items()})
             text += f"## {thesis.ENV_LABELS[env]}\n\n"
-            text += analysis.comparison_table(
-                columns, thesis.THESIS_ALGORITHMS, mine, theirs, thesis.ALGORITHM_LABELS, "Algorithm"
-            )
+            text += analysis.comparison_table(columns, ALGORITHMS, mine, theirs, thesis.ALGORITHM_LABELS, "Algorithm")
             if env == "navigation_control":
                 text += (
                     "\nOur reward and collisions are the environment's (envs/navigation/navigation_control.py):"
@@ -192,7 +175,7 @@ class Experiment:
         """The final models' reward beside the best ones' (chapter 3's protocol against chapter 4's)."""
         lines = ["| Setting | Algorithm | best model | final model | training reward of the best |", "|---|---|---:|---:|---:|"]
         for setting in settings:
-            for algo in (a for a in ALGORITHMS if a in self.algos and built(a)):
+            for algo in (a for a in ALGORITHMS if a in self.algos):
                 record = self.cell(setting, algo)
                 best = analysis.format_cell(cells.cell_summary(record, "best")["return"])
                 final = analysis.format_cell(cells.cell_summary(record)["return"])

@@ -20,9 +20,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.chapter3.analysis import comparison_cell, format_cell  # noqa: E402
+from experiments.chapter3.analysis import comparison_cell, format_cell  # noqa: E402, F401 (format_cell: for __main__)
 
-NOT_BUILT = "not built yet"
 LANDMARK, AGENT, LEADER = "black", "tab:blue", "tab:red"  # figures 4.6 and 4.7
 
 
@@ -38,7 +37,7 @@ def comparison_table(
     """A markdown table in the layout of tables 4.1, 4.3 and 4.5: a row per algorithm (or
     number of agents, or threshold), a column per key of `columns` (`(key, label)`).
 
-    ``ours[row][column]`` is ``(mean, std)``, a note in words (``NOT_BUILT``) or missing ("—");
+    ``ours[row][column]`` is ``(mean, std)`` or missing ("—");
     ``thesis[row][column]`` the thesis's ``(mean, std)``, shown in brackets after ours.
     """
     lines = ["| " + " | ".join([row_header, *(label for _, label in columns)]) + " |", "|---|" + "---:|" * len(columns)]
@@ -46,12 +45,8 @@ def comparison_table(
         cells = []
         for column, _ in columns:
             mine = ours.get(row, {}).get(column)
-            has_thesis = column in thesis.get(row, {})
             theirs = thesis.get(row, {}).get(column)
-            if isinstance(mine, str):
-                cells.append(f"{mine} ({format_cell(theirs, keep_digits=True)})" if has_thesis else mine)
-            else:
-                cells.append(comparison_cell(mine, theirs, has_thesis))
+            cells.append(comparison_cell(mine, theirs, column in thesis.get(row, {})))
         lines.append("| " + " | ".join([str(row_labels.get(row, row)), *cells]) + " |")
     return "\n".join(lines) + "\n"
 

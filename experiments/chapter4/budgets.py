@@ -32,8 +32,13 @@ from marljax.sweep import seed_numbers
 _THESIS_NETWORKS = {"actor_hidden": (64, 64), "critic_hidden": (64, 64)}
 _TINY_NETWORKS = {"actor_hidden": (16,), "critic_hidden": (16,), "attention_heads": 2}
 #: Settings of one algorithm's own group, applied to its cells only (and only where the
-#: algorithm is built: the group exists once it is).
-_TINY_ALGORITHM_SETTINGS = {"cdc": {"message_size": 8, "grid_points": 20, "cdc_hidden": (16,), "lstm_size": 16}}
+#: algorithm is built: the group exists once it is). "Every module" includes Intention
+#: Sharing's environment model, whose library default is its reference code's 128-64-128.
+_THESIS_ALGORITHM_SETTINGS = {"intention_sharing": {"model_hidden": (64, 64)}}
+_TINY_ALGORITHM_SETTINGS = {
+    "cdc": {"message_size": 8, "grid_points": 20, "cdc_hidden": (16,), "lstm_size": 16},
+    "intention_sharing": {"model_hidden": (16,)},
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +129,7 @@ BUDGETS: dict[str, Budget] = {
         batch_size=1_024,
         buffer_size=1_000_000,
         sizes=_THESIS_NETWORKS,
+        algorithm_settings=_THESIS_ALGORITHM_SETTINGS,
     ),
     "thesis": Budget(
         name="thesis",
@@ -135,6 +141,7 @@ BUDGETS: dict[str, Budget] = {
         batch_size=1_024,
         buffer_size=1_000_000,
         sizes=_THESIS_NETWORKS,
+        algorithm_settings=_THESIS_ALGORITHM_SETTINGS,
     ),
 }
 

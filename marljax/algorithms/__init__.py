@@ -17,18 +17,21 @@ objective (`marljax.objectives`): the DDPG family's deterministic policy gradien
 | `when2com` | encodings weighted by attention, thresholded at execution | all obs. and actions | deterministic | `when2com` |
 | `tarmac` | own obs., the last step's messages weighted by attention | all obs. and actions | deterministic | `tarmac` |
 | `st_marl` | graph attention over encodings, then an LSTM over time | all obs. and actions | deterministic | `st_marl` |
+| `intention_sharing` | own obs., messages from an imagined step | all obs. and actions | deterministic | `intention_sharing` |
 
 Every one of them but ST-MARL replays single transitions (MD-MADDPG with the memory each
 agent read; TarMAC with the previous step's observations and the messages they heard, to
 recompute its messages); ST-MARL replays sequences, its LSTM state recomputed over a
-burn-in. CDC's, TarMAC's, When2Com's and ST-MARL's actor parameters are independent of the number of
-agents, and so are CommNet's without agent ids (`--agent-ids False`).
+burn-in. Intention Sharing's actor parameters hold its environment and action models, trained
+on their own losses (`objectives.Auxiliary`). CDC's, TarMAC's, When2Com's and ST-MARL's actor
+parameters are independent of the number of agents, and so are CommNet's without agent ids
+(`--agent-ids False`).
 """
 
 from __future__ import annotations
 
 from marljax import objectives
-from marljax.algorithms import cdc, commnet, maac, maddpg, memory, st_marl, tarmac, when2com
+from marljax.algorithms import cdc, commnet, intention_sharing, maac, maddpg, memory, st_marl, tarmac, when2com
 from marljax.algorithms.common import (
     CENTRALISED_CRITIC,
     ActorCritic,
@@ -127,6 +130,17 @@ ALGORITHMS: dict[str, Algorithm] = {
             ),
             agent_count_free=st_marl.agent_count_free,
             sequence_length=st_marl.sequence_length,
+        ),
+        Algorithm(
+            "intention_sharing",
+            "Intention Sharing: messages attend over steps imagined with learned models (section 4.4.1)",
+            intention_sharing.build,
+            objectives.DETERMINISTIC,
+            settings=intention_sharing.IntentionSharingSettings,
+            communication=Communication(
+                explicit=True, targeted=False, aggregation="attention over imagined steps", delayed=False
+            ),
+            corruptible=True,
         ),
     )
 }

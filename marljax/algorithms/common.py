@@ -32,8 +32,9 @@ agents whose carry cannot be recomputed from one stored step instead replay sequ
 recomputes it over a burn-in window with the current parameters (`marljax.train`).
 
 Which algorithm replays what: every chapter 3 algorithm replays single transitions (MD-MADDPG
-stores the memory each agent read); TarMAC and Intention Sharing are to use
-`delayed_messages`; ST-MARL, whose LSTM carries over time, sequences.
+stores the memory each agent read); TarMAC uses `delayed_messages`; Intention Sharing,
+whose messages are read in the step they are sent, single transitions; ST-MARL, whose LSTM
+carries over time, sequences.
 """
 
 from __future__ import annotations
@@ -76,8 +77,8 @@ class ActorCritic:
     [N, size]})`: `step` that also returns what the agents communicated, for the analysis of
     section 3.5 (None where they do not communicate)."""
     auxiliary: tuple = ()
-    """Models trained beside the actors and critics on losses of their own
-    (`marljax.objectives.Auxiliary`)."""
+    """Models inside the actor parameters (`actor_params[name]`, which the actors may read)
+    trained on losses of their own (`marljax.objectives.Auxiliary`)."""
     q_shared: Callable[[Any, jax.Array, jax.Array, Masks], jax.Array] | None = None
     """`(critic_params, obs, actions [..., N, A], masks) -> [..., N]`: every agent's value of one
     joint action, where that is cheaper than `q` of it repeated per agent (one critic shared by
@@ -259,7 +260,7 @@ def delayed_messages(
 
     `send(params, obs_t, messages_{t-1}, masks) -> messages_t` is what the agents broadcast
     after seeing step t (it may read what they received, as TarMAC's recurrent version and
-    Intention Sharing's query do), and `act(params, obs_t, messages_{t-1}, masks) -> out` how
+    the reference code's Intention Sharing do), and `act(params, obs_t, messages_{t-1}, masks) -> out` how
     they act on what they received. The carry is (obs_{t-1}, messages_{t-2}) and the masks of
     t - 1, so that `policy` recomputes messages_{t-1} with the current parameters: the
     gradient of every receiver's action reaches the senders' message heads (Intention
