@@ -179,8 +179,11 @@ def test_a_held_run_folder_is_refused(tiny, tmp_path):
 def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
     """SIGINT once a period is logged: a second run into the folder is refused meanwhile; the
     first exits 130 saying where it stopped, log and checkpoint agree, and it resumes."""
+    # Far more periods than it runs before the signal: a period of these tiny networks takes
+    # a fraction of a second, and 40 of them ended before the signal on a loaded machine.
+    periods = 400
     flags = [
-        "--env", "cn", "--n-agents", "2", "--total-steps", str(1_000 + 2_000 * 40), "--learning-starts", "1000",
+        "--env", "cn", "--n-agents", "2", "--total-steps", str(1_000 + 2_000 * periods), "--learning-starts", "1000",
         "--eval-every", "2000", "--buffer-size", "5000", "--batch-size", "128", "--actor-hidden", "16",
         "--critic-hidden", "16", "--eval-episodes", "8", "--final-eval-episodes", "16",
         "--runs-dir", str(tmp_path), "--name", "stopped",
@@ -200,7 +203,7 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
     assert process.returncode == 130, stderr
     assert "Traceback" not in stderr and "Event loop" not in stderr
     saved = int(stderr.split("after evaluation period ")[1].split()[0])
-    assert "of 40 (saved in" in stderr and "run the same command again to resume from there" in stderr
+    assert f"of {periods} (saved in" in stderr and "run the same command again to resume from there" in stderr
     run_dir = tmp_path / "stopped"
     assert [json.loads(line)["period"] for line in log.read_text().splitlines()] == list(range(1, saved + 1))
     before = log.read_text()
