@@ -1,7 +1,6 @@
 """Chapter 4's communication methods learn Cooperative Navigation with two agents, on
 tests/test_learning.py's schedule and bar (a file of their own, so that pytest-xdist runs
-these beside the chapter 3 ones). ST-MARL is not here yet: on this schedule its sequence
-replay (5 steps recomputed per sample) ran over an hour on 2 cores without finishing."""
+these beside the chapter 3 ones); ST-MARL on a fifth of that schedule, against a lower bar."""
 
 import pytest
 
@@ -21,4 +20,15 @@ pytestmark = pytest.mark.slow  # make test-slow
 def test_a_communication_method_learns_cooperative_navigation(bar, algo):  # noqa: F811
     threshold, scripted, random = bar
     returns = learned_return(CONFIG.replace(algo=algo))
+    assert (returns > threshold).all(), f"learned {returns}, bar {threshold:.1f} (scripted {scripted:.1f}, random {random:.1f})"
+
+
+def test_st_marl_learns_cooperative_navigation(bar):  # noqa: F811
+    """Its sequence replay recomputes 5 steps per sample, so a fifth of the schedule (2,000
+    episodes; about 6 minutes here), and the bar halfway from random to scripted (above
+    random by a clear margin; MADDPG's and ST-MARL's returns after 2,000 episodes are -45 to
+    -48, against random's -109 and a bar of -60)."""
+    _, scripted, random = bar
+    threshold = (scripted + random) / 2
+    returns = learned_return(CONFIG.replace(algo="st_marl", total_steps=201_000, eval_every=20_000))
     assert (returns > threshold).all(), f"learned {returns}, bar {threshold:.1f} (scripted {scripted:.1f}, random {random:.1f})"

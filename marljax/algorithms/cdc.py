@@ -76,7 +76,7 @@ import numpy as np
 from envs.core.environment import is_integer
 from marljax.algorithms import heat_kernel
 from marljax.algorithms.common import ActorCritic, Critic, memoryless
-from marljax.networks import MLP
+from marljax.networks import MLP, LSTMCell
 
 POSITION = slice(2, 4)  # where an MPE observation holds the agent's own position (after its velocity)
 AGGREGATIONS = ("heat_kernel", "softmax", "mean", "nearest", "none")
@@ -193,7 +193,7 @@ class SequenceCritic(nn.Module):
     size: int
 
     def setup(self):
-        self.lstm = nn.OptimizedLSTMCell(self.size)
+        self.lstm = LSTMCell(self.size)
         self.phi_q = nn.Dense(1)
 
     def read(self, carry, inputs, active_i):

@@ -45,6 +45,7 @@ import jax.numpy as jnp
 
 from envs.core.environment import is_integer
 from marljax.algorithms.common import ActorCritic, Critic
+from marljax.networks import LSTMCell
 
 Order = Literal["graph_then_lstm", "lstm_then_graph"]
 ORDERS: tuple[str, ...] = typing.get_args(Order)
@@ -111,7 +112,7 @@ class STMARLAgent(nn.Module):
         for width in self.hidden:
             x = nn.relu(nn.Dense(width)(x))
         graph = GraphAttention(cfg.graph_heads, cfg.self_attention, name="graph")
-        lstm = nn.OptimizedLSTMCell(self.hidden[-1], name="lstm")
+        lstm = LSTMCell(self.hidden[-1], name="lstm")
         if cfg.order == "graph_then_lstm":
             shared, weights = graph(x, active)
             carry, h = lstm(carry, jnp.concatenate([x, shared], axis=-1))
