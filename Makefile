@@ -52,6 +52,7 @@ bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python benchmarks/train_throughput.py
 	$(BENCH_VENV)/bin/python benchmarks/memory_cost.py
 	$(BENCH_VENV)/bin/python benchmarks/swarm_throughput.py
+	$(BENCH_VENV)/bin/python benchmarks/drone_throughput.py
 
 # Re-resolve both locks to the newest releases that pyproject.toml's ranges allow, for
 # CPython 3.11 on Linux x86_64 (the project's machines). Deliberate: review the diff, run

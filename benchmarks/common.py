@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import functools
 import time
 from pathlib import Path
@@ -72,6 +73,18 @@ def parallel_env_runner(env, n_steps: int):
                 env.reset()
 
     return run
+
+
+def rollout_parser(description: str, out: Path) -> argparse.ArgumentParser:
+    """The options of the task-throughput scripts: team sizes, batch sizes, steps per
+    rollout, timed repeats and the results file."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--n-agents", type=int, nargs="+", default=[4, 10])
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 1024, 8192])
+    parser.add_argument("--n-steps", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=out)
+    return parser
 
 
 def write_results(path: Path, lines: list[str]) -> None:

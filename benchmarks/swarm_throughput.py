@@ -24,7 +24,6 @@ Writes benchmarks/results/swarm_throughput.md. Run with `make bench`, or alone w
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import importlib
 import sys
@@ -38,7 +37,7 @@ from envs.core.geometry import hungarian_assignment
 from envs.throughput import best_times, jax_runner, make_rollout, rollout_inputs
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import machine, parallel_env_runner, versions, write_results  # noqa: E402
+from common import machine, parallel_env_runner, rollout_parser, versions, write_results  # noqa: E402
 
 TASKS = ("navigation_control", "formation_control", "line_control", "pack_control")
 MPE2_PEERS = {"formation_control": "simple_formation_v2", "line_control": "simple_line_v2"}
@@ -60,12 +59,7 @@ def matching_runner(n_agents: int, batch: int, repeats: int) -> Callable[[int], 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--n-agents", type=int, nargs="+", default=[4, 10])
-    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 1024, 8192])
-    parser.add_argument("--n-steps", type=int, default=100)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser = rollout_parser(__doc__.split("\n")[0], DEFAULT_OUT)
     args = parser.parse_args()
     if min(args.n_agents) < 3 or min(args.batch_sizes) < 1 or args.n_steps < 1 or args.repeats < 1:
         parser.error("--n-agents must be >= 3 (Pack Control's minimum); batch sizes, --n-steps and --repeats >= 1")

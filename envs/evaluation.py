@@ -109,8 +109,10 @@ def episode_metrics(env: Any, policy: AnyPolicy, n_episodes: int, params: Any = 
             if metric.reduction in ("sum", "mean"):
                 total = jnp.sum(jnp.where(valid, value, 0.0), axis=0)
                 out[name] = total if metric.reduction == "sum" else total / length
-            else:  # max
+            elif metric.reduction == "max":
                 out[name] = jnp.max(jnp.where(valid, value, -jnp.inf), axis=0)
+            else:  # last: valid steps are a prefix of each episode's column
+                out[name] = jnp.take_along_axis(value, jnp.maximum(length - 1, 0)[None], axis=0)[0]
         return out
 
     return run

@@ -7,6 +7,7 @@ from typing import Any
 
 from envs.core.environment import Environment
 from envs.core.wrappers import AutoReset
+from envs.drones import CONDITIONS as DRONE_CONDITIONS
 from envs.navigation import CooperativeNavigation, PartiallyObservableCN, SequentialCN, SwappingCN, SyncCN
 from envs.navigation.navigation_control import NavigationControl
 from envs.swarm import FormationControl, LineControl, PackControl
@@ -17,6 +18,7 @@ _REGISTRY: dict[str, type[Environment]] = {
     for cls in (
         *(CooperativeNavigation, PartiallyObservableCN, SyncCN, SequentialCN, SwappingCN, Waterworld),
         *(NavigationControl, FormationControl, LineControl, PackControl),  # chapter 4
+        *DRONE_CONDITIONS,  # chapter 5
     )
 }
 

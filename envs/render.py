@@ -19,6 +19,7 @@ from envs.evaluation import AnyPolicy, episode_steps, play
 
 SIZE = 400
 CAPTION_HEIGHT = 22
+GAUGE_HEIGHT = 30  # the strip of a scene's arrow and bars, when it has them
 #: Outline colours: of the spawn square, of an arena's walls.
 SPAWN_SQUARE, WALLS = (220, 220, 220), (90, 90, 90)
 OUTLINES = (SPAWN_SQUARE, WALLS)
@@ -64,8 +65,11 @@ def draw_scenes(name: str, scenes: list[Scene]) -> list[Image.Image]:
 
     frames = []
     for scene in scenes:
-        image = Image.new("RGB", (SIZE, SIZE + CAPTION_HEIGHT), (255, 255, 255))
+        gauges = scene.arrow is not None or bool(scene.bars)
+        image = Image.new("RGB", (SIZE, SIZE + CAPTION_HEIGHT + GAUGE_HEIGHT * gauges), (255, 255, 255))
         draw = ImageDraw.Draw(image)
+        if gauges:
+            draw_gauges(draw, scene, SIZE + CAPTION_HEIGHT)
         x0, y0, x1, y1 = scene.square  # the spawn square (light), or the walls (dark)
         draw.rectangle((*pixel(x0, y1), *pixel(x1, y0)), outline=WALLS if scene.walled else SPAWN_SQUARE)
         for c in scene.circles:
@@ -78,6 +82,27 @@ def draw_scenes(name: str, scenes: list[Scene]) -> list[Image.Image]:
         draw.text((6, 5), f"{name}   {scene.caption}", fill=(0, 0, 0))
         frames.append(image)
     return frames
+
+
+def draw_gauges(draw: ImageDraw.ImageDraw, scene: Scene, top: int) -> None:
+    """The strip under the picture: the arrow at its left (its full length, 1, is the
+    strip's height), then one bar per entry, filled to its fraction."""
+    middle, half = top + GAUGE_HEIGHT / 2, GAUGE_HEIGHT / 2 - 3
+    draw.line((0, top, SIZE, top), fill=SPAWN_SQUARE)
+    if scene.arrow is not None:
+        x, y = scene.arrow
+        cx, tip = half + 6, (half + 6 + x * half, middle - y * half)
+        draw.ellipse((cx - half, middle - half, cx + half, middle + half), outline=SPAWN_SQUARE)
+        draw.line((cx, middle, *tip), fill=(0, 0, 0), width=2)
+        draw.ellipse((tip[0] - 2, tip[1] - 2, tip[0] + 2, tip[1] + 2), fill=(0, 0, 0))
+    if scene.bars:
+        left = 2 * half + 20
+        width = (SIZE - left - 6) / len(scene.bars)
+        for k, (fraction, color) in enumerate(scene.bars):
+            x0, x1 = left + k * width + 2, left + (k + 1) * width - 2
+            draw.rectangle((x0, middle - 6, x1, middle + 6), outline=(0, 0, 0))
+            if fraction > 0:
+                draw.rectangle((x0, middle - 6, x0 + (x1 - x0) * min(fraction, 1.0), middle + 6), fill=color)
 
 
 def gif_palette(scenes: list[Scene]) -> Image.Image | None:

@@ -13,8 +13,7 @@ import envs
 from envs.core import particles
 from envs.core.wrappers import unwrapped
 from envs.navigation import CooperativeNavigation
-
-NAMES = envs.names()
+from tests.env_names import NAMES
 
 
 def batch_first(tree):
@@ -72,8 +71,12 @@ def test_vmap_over_params(env):
     base = env.default_params
     # Waterworld's pursuers pass through each other (no collisions, as in PettingZoo): there a
     # batch of two sensor ranges, the second long enough for every ray to reach a wall.
+    # The drones' collisions are pairs closer than d_safe, in a spawn square of side 9.
     waterworld = env.name == "waterworld"
-    varied = base.replace(sensor_range=2.0) if waterworld else base.replace(agent_size=1.5)
+    if waterworld:
+        varied = base.replace(sensor_range=2.0)
+    else:
+        varied = base.replace(d_safe=20.0) if env.name.startswith("drones") else base.replace(agent_size=1.5)
     params = jax.tree.map(lambda *x: jnp.stack(x), base, varied)
     _, state = env.reset(jax.random.key(3))
     actions = jnp.zeros(env.action_shape, jnp.float32 if env.continuous else jnp.int32)
@@ -82,7 +85,7 @@ def test_vmap_over_params(env):
     if waterworld:  # the wall readings: 1 on rays that reach no wall
         walls = obs[:, :, env.n_sensors : 2 * env.n_sensors]
         assert bool(jnp.any(walls[0] == 1)) and bool(jnp.all(walls[1] < 1))
-    else:  # with size 1.5 every pair of agents in [-1, 1]^2 overlaps
+    else:  # with size 1.5 every pair of agents in [-1, 1]^2 overlaps (every drone pair within 20)
         assert float(info["collisions"][1]) == env.n_agents * (env.n_agents - 1) / 2
     alone_obs, _, alone_reward, _, alone_info = jax.jit(env.step)(jax.random.key(4), state, actions, base)
     np.testing.assert_allclose(obs[0], alone_obs, atol=1e-6)
@@ -92,14 +95,19 @@ def test_vmap_over_params(env):
 
 
 def test_vec_env_steps_like_vmapped_single_environments(env):
+    """The same step in both layouts. One key drives VecEnv's batch, so a step that draws
+    on every call (the drones' moving targets) runs deterministic here (static targets)."""
     raw = unwrapped(env)
+    params = raw.default_params
+    params = params.replace(target_step=0.0) if hasattr(params, "target_step") else params
     vec = envs.VecEnv(raw, 5)
     key = jax.random.key(5)
-    obs, soa_state = vec.reset(key)
+    obs, soa_state = vec.reset(key, params)
     actions = vec.sample_actions(key)
-    v_obs, v_state, v_reward, v_done, v_info = jax.jit(vec.step)(key, soa_state, actions)
+    v_obs, v_state, v_reward, v_done, v_info = jax.jit(vec.step)(key, soa_state, actions, params)
     keys = jax.random.split(key, 5)
-    m_obs, m_state, m_reward, m_done, m_info = jax.jit(jax.vmap(raw.step))(keys, batch_first(soa_state), actions)
+    step = jax.vmap(raw.step, in_axes=(0, 0, 0, None))
+    m_obs, m_state, m_reward, m_done, m_info = jax.jit(step)(keys, batch_first(soa_state), actions, params)
     np.testing.assert_allclose(v_obs, m_obs, atol=1e-6)
     np.testing.assert_allclose(v_reward, m_reward, atol=1e-6)
     np.testing.assert_array_equal(v_done, m_done)
@@ -184,16 +192,24 @@ def test_any_number_of_agents():
 
 
 def test_the_template_describes_actions_and_masks(env):
-    """What a learner reads statically: the discrete action set decides `action_size` and
-    the sampled range; no environment reports per-agent masks yet."""
+    """What a learner reads statically: the discrete action set (MPE's five, which the
+    drones name as the thesis does) decides `action_size` and the sampled range; the masks
+    an environment names are in its `info` after a step, equal to `masks_of` the new state."""
     raw = unwrapped(env)
-    assert raw.masks == ()
     if raw.continuous:
         assert raw.action_size == 2
     else:
-        assert raw.action_names == ("no-op", "left", "right", "down", "up") and raw.action_size == 5
+        assert len(raw.action_names) == raw.action_size == 5
         actions = np.asarray(raw.sample_actions(jax.random.key(0), (1000,)))
         assert set(np.unique(actions)) == set(range(raw.action_size))
+    key = jax.random.key(1)
+    _, state = raw.reset(key)
+    _, state, _, _, info = jax.jit(raw.step)(key, state, raw.sample_actions(key))
+    masks = raw.masks_of(state)
+    assert set(masks) == set(raw.masks) <= {"active", "visible"}
+    for name, mask in masks.items():
+        assert mask.dtype == jnp.bool_ and mask.shape[0] == raw.n_agents
+        np.testing.assert_array_equal(mask, info[name])
 
 
 @dataclasses.dataclass(frozen=True)

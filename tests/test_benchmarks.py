@@ -17,6 +17,7 @@ SCRIPTS = (
     "swarm_throughput",
     "cdc_throughput",
     "algorithm_throughput",
+    "drone_throughput",
 )
 
 

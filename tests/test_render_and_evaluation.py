@@ -11,13 +11,14 @@ from envs.core.wrappers import unwrapped
 from envs.evaluation import play
 from envs.navigation.cooperative_navigation import AGENT_COLORS
 from envs.render import CAPTION_HEIGHT
+from tests.env_names import NAMES
 
 
 def agent_pixels(frame: np.ndarray, color) -> int:
     return int(np.all(np.abs(frame.astype(int) - color) < 8, axis=-1).sum())
 
 
-@pytest.mark.parametrize("name", envs.names())
+@pytest.mark.parametrize("name", NAMES)
 def test_any_episode_renders_to_a_gif(name, tmp_path):
     env = envs.make(name, max_steps=50)  # 50 frames: Waterworld's 500-step episodes take 50 s to draw
     states = envs.record_episode(env, jax.random.key(0), "scripted")

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import envs
+from tests.env_names import SAME_CODE_AS_ANOTHER
 
 N_EPISODES = 64
 
@@ -15,7 +16,10 @@ CN_VARIANTS = ("po_cn", "sync_cn", "sequential_cn", "swapping_cn")
 CASES = [
     pytest.param(name, continuous, id=f"{name}-{'continuous' if continuous else 'discrete'}", marks=marks)
     for name in envs.names()
-    for continuous, marks in ((False, ()), (True, pytest.mark.slow if name in CN_VARIANTS else ()))
+    for continuous, marks in (
+        (False, pytest.mark.slow if name in SAME_CODE_AS_ANOTHER else ()),
+        (True, pytest.mark.slow if name in CN_VARIANTS + SAME_CODE_AS_ANOTHER else ()),
+    )
 ]
 
 

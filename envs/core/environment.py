@@ -22,12 +22,12 @@ broadcasts against trailing batch axes by the usual rules.
 Every state has a `time` field of shape `[*batch]`, and every params a `max_steps`.
 
 Optional per-agent masks in `info`. An environment MAY report, and names in its class
-attribute `masks` (a learner reads it statically; `()` for every environment so far):
+attribute `masks` (a learner reads it statically; `()` for every environment but the drones):
 
 - `info["active"]`, bool `[N, *batch]` (`[B, N]` from `VecEnv`): whether each agent is
   still acting at the returned observation. An agent that became inactive (a drone that
-  landed or ran out of battery) takes no further part and gets reward 0 to the end of
-  the episode. Every agent is active at reset.
+  landed) takes no further part and gets reward 0 to the end of the episode. Every agent
+  is active at reset.
 - `info["visible"]`, bool `[N, E, *batch]` (`[B, N, E]` from `VecEnv`): which of the E
   entities each agent sees, for limited vision.
 
@@ -65,7 +65,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-Reduction = Literal["sum", "mean", "max"]
+Reduction = Literal["sum", "mean", "max", "last"]  # "last": the value at the episode's last step
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +98,11 @@ class Scene:
     #: The world ends at `square` (walls): the camera frames the square. Otherwise it is
     #: centred on the origin and widened until every circle fits.
     walled: bool = False
+    #: A gauge strip under the picture, when either is given: an arrow (x, y) of length up
+    #: to 1 (the drones' wind over its maximum), and bars of a fraction in [0, 1] and a
+    #: colour each (their batteries).
+    arrow: tuple[float, float] | None = None
+    bars: tuple[tuple[float, tuple[int, int, int]], ...] = ()
 
 
 class Environment(abc.ABC):

@@ -129,14 +129,19 @@ def pair_index_of_others(n: int) -> np.ndarray:
     return np.array([[index[min(i, j), max(i, j)] for j in row] for i, row in enumerate(others(n))], np.int32).reshape(n, n - 1)
 
 
-def contact_force(pos: jax.Array, radius: jax.Array, params: PhysicsParams) -> jax.Array:
-    """Softplus contact force `[E, 2, *B]` on each of E equal-sized colliding particles."""
+def contact_force(pos: jax.Array, radius: jax.Array, params: PhysicsParams, colliding: jax.Array | None = None) -> jax.Array:
+    """Softplus contact force `[E, 2, *B]` on each of E equal-sized colliding particles;
+    with `colliding` (`[E, *B]` bool), only between pairs of particles that both collide
+    (drones that landed or ran empty stop colliding)."""
     delta, dist = pair_deltas(pos)
     dist = jnp.maximum(dist, 1e-12)
     k = params.contact_margin
     penetration = k * jax.nn.softplus(-(dist - 2.0 * radius) / k)
-    force = (params.contact_force * penetration / dist)[:, None] * delta
-    return per_entity(force, pos.shape[0], signed=True)
+    magnitude = params.contact_force * penetration / dist
+    if colliding is not None:
+        first, second = pairs(pos.shape[0])
+        magnitude = magnitude * (take(colliding, first) & take(colliding, second))
+    return per_entity(magnitude[:, None] * delta, pos.shape[0], signed=True)
 
 
 def integrate(pos: jax.Array, vel: jax.Array, force: jax.Array, params: PhysicsParams) -> tuple[jax.Array, jax.Array]:
