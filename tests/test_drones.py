@@ -48,9 +48,9 @@ def test_the_wind_moves_a_hovering_drone_by_w_dt():
 
 
 def test_the_wind_is_drawn_per_episode_within_max_wind():
-    _, s = jax.vmap(lambda k: ENV.reset(k, PARAMS.replace(max_wind=0.7)))(jax.random.split(jax.random.key(0), 2000))
-    speed = np.hypot(*np.asarray(s.wind).T)
-    direction = np.arctan2(np.asarray(s.wind)[:, 1], np.asarray(s.wind)[:, 0])
+    _, s = jax.jit(lambda k: ENV.reset(k, PARAMS.replace(max_wind=0.7), (2000,)))(jax.random.key(0))
+    speed = np.hypot(*np.asarray(s.wind))
+    direction = np.arctan2(np.asarray(s.wind)[1], np.asarray(s.wind)[0])
     assert speed.max() <= 0.7 + 1e-6 and abs(speed.mean() - 0.35) < 0.02  # U(0, w_max)
     assert abs(np.mean(np.cos(direction))) < 0.05 and abs(np.mean(np.sin(direction))) < 0.05  # any direction
 
@@ -195,14 +195,15 @@ def test_the_scripted_policy_beats_random_in_every_condition():
 
 
 def test_battery_left_is_the_last_step_s():
-    """The "last" reduction: the mean battery at each episode's last step."""
+    """The "last" reduction: hovering for 10 steps leaves 1 - 10 x 1e-4 (the mean over the
+    episode would be 0.99945, the maximum 0.9999)."""
     env = envs.make("drones_normal", auto_reset=False, max_steps=10)
-    metrics = envs.evaluate(env, jax.random.key(3), "random", 8)
-    venv = envs.VecEnv(env, 8)
-    from envs.evaluation import play
 
-    _, (_, _, _, info, _) = play(venv, "random", jax.random.key(3))
-    np.testing.assert_allclose(metrics["battery_left"], np.asarray(info["battery_left"])[-1], rtol=1e-6)
+    def hover(key, obs, state):
+        return jnp.zeros(obs.shape[:2], jnp.int32)
+
+    metrics = envs.evaluate(env, jax.random.key(3), hover, 4)
+    np.testing.assert_allclose(metrics["battery_left"], 0.999, rtol=1e-6)
 
 
 def test_bad_settings_say_what_is_allowed():
