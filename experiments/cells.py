@@ -59,11 +59,16 @@ def evaluation_record(env: Any, per_episode: dict) -> dict:
     }
 
 
-def run_cell(results_dir: Path, name: str, config: TrainConfig, log=print, same_config: bool = False) -> dict:
-    """The cell's record, training it first unless its record exists. With `same_config`, a
-    record trained with another config is refused, naming what differs, rather than reused
-    (chapter 3's committed records predate fields whose defaults have changed since)."""
+def run_cell(
+    results_dir: Path, name: str, config: TrainConfig, log=print, same_config: bool = False, train: bool = True
+) -> dict | None:
+    """The cell's record, training it first unless its record exists (without `train`: None
+    in its place). With `same_config`, a record trained with another config is refused, naming
+    what differs, rather than reused (chapter 3's committed records predate fields whose
+    defaults have changed since)."""
     record_path = results_dir / "cells" / f"{name}.json"
+    if not record_path.exists() and not train:
+        return None
     if record_path.exists():
         record = json.loads(record_path.read_text())
         if same_config:

@@ -105,6 +105,18 @@ def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
         cells.run_cell(results, "formation_control-4-ddpg", other, same_config=True)
 
 
+def test_only_trained_tabulates_the_cells_there_and_trains_none(tmp_path, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("trained")
+
+    monkeypatch.setattr(cells, "make_trainer", refuse)
+    chapter4.main("table-4-1", "smoke", envs=(SETTING[0],), agents=(4,), results_dir=tmp_path, only_trained=True)
+    table = (tmp_path / "smoke" / "table_4_1.md").read_text()
+    assert "| MADDPG | — (-19.86 ± 6.04) |" in table  # no cell: ours "—", the thesis's beside it
+    with pytest.raises(SystemExit, match="formation_control-4-cdc-s_0.01 is not trained in .*the other commands need theirs"):
+        chapter4.main("table-4-5", "smoke", envs=(SETTING[0],), agents=(4,), results_dir=tmp_path, only_trained=True)
+
+
 def test_cdc_s_commands_without_cdc_are_skipped(tmp_path, capsys):
     for command in ("table-4-4", "figures-4-6-4-7", "figures-4-8-4-9", "figure-4-10", "table-4-5"):
         chapter4.main(command, "smoke", algos=("ddpg",), results_dir=tmp_path)

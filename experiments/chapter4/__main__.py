@@ -97,6 +97,7 @@ class Experiment:
     envs: tuple[str, ...] = ENVS
     algos: tuple[str, ...] = ALGORITHMS
     agents: tuple[int, ...] = AGENTS
+    only_trained: bool = False  # tables and figures of the cells there, training none
 
     @property
     def out(self) -> Path:
@@ -105,11 +106,20 @@ class Experiment:
     def selected(self, settings: tuple[tuple[str, int], ...] = thesis.SETTINGS) -> list[tuple[str, int]]:
         return [(env, n) for env, n in settings if env in self.envs and n in self.agents]
 
-    def cell(self, setting: tuple[str, int], algo: str, tag: str = "", **changes) -> dict:
-        """The record of `algo` on `setting`, trained unless it is there."""
+    def cell(self, setting: tuple[str, int], algo: str, tag: str = "", optional: bool = False, **changes) -> dict | None:
+        """The record of `algo` on `setting`, trained unless it is there. With `only_trained`
+        a missing cell is None where the command leaves it out (`optional`: table 4.1 and its
+        learning curves), and refused where the command needs it."""
         env, n_agents = setting
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
-        return cells.run_cell(self.out, name, self.budget.config(env, n_agents, algo, **changes), same_config=True)
+        config = self.budget.config(env, n_agents, algo, **changes)
+        record = cells.run_cell(self.out, name, config, same_config=True, train=not self.only_trained)
+        if record is None and not optional:
+            raise SystemExit(
+                f"error: {name} is not trained in {self.out}; --only-trained leaves missing cells out of table-4-1 and"
+                " figures-4-4-4-5 only: the other commands need theirs"
+            )
+        return record
 
     def write(self, name: str, text: str) -> None:
         cells.write_result(self.out, name, text)
@@ -157,7 +167,9 @@ class Experiment:
                     theirs.setdefault(algo, {}).update({(setting, m): c for m, c in thesis.TABLE_4_1[setting][algo].items()})
                     if algo not in self.algos:
                         continue  # not asked for: "—"
-                    record = self.cell(setting, algo)
+                    record = self.cell(setting, algo, optional=True)
+                    if record is None:
+                        continue  # not trained, with --only-trained: "—"
                     mine.setdefault(algo, {}).update({(setting, m): c for m, c in ours(record, thesis.ENV_METRICS[env]).items()})
             text += f"## {thesis.ENV_LABELS[env]}\n\n"
             text += analysis.comparison_table(columns, ALGORITHMS, mine, theirs, thesis.ALGORITHM_LABELS, "Algorithm")
@@ -176,7 +188,9 @@ class Experiment:
         lines = ["| Setting | Algorithm | best model | final model | training reward of the best |", "|---|---|---:|---:|---:|"]
         for setting in settings:
             for algo in (a for a in ALGORITHMS if a in self.algos):
-                record = self.cell(setting, algo)
+                record = self.cell(setting, algo, optional=True)
+                if record is None:
+                    continue
                 best = analysis.format_cell(cells.cell_summary(record, "best")["return"])
                 final = analysis.format_cell(cells.cell_summary(record)["return"])
                 train = [r for r in record["best"]["train_return"] if r is not None]
@@ -196,7 +210,7 @@ class Experiment:
             for setting in self.selected(settings):
                 curves = {}
                 for algo in (a for a in ALGORITHMS if a in self.algos):
-                    record = self.cell(setting, algo)
+                    record = self.cell(setting, algo, optional=True)
                     if record is not None:
                         curves[thesis.ALGORITHM_LABELS[algo]] = curve(record)
                 if curves:
@@ -419,11 +433,14 @@ def main(
     algos: tuple[str, ...] = ALGORITHMS,
     agents: tuple[int, ...] = AGENTS,
     results_dir: Path = ROOT,
+    only_trained: bool = False,
 ) -> None:
     """Runs one chapter 4 experiment (or all) at a budget, on a subset of the environments,
-    algorithms and numbers of agents (table 4.1's settings; table 4.3's tested teams) if asked."""
+    algorithms and numbers of agents (table 4.1's settings; table 4.3's tested teams) if asked.
+    With --only-trained, table 4.1 and its learning curves show the cells already trained
+    and train none (the others "—")."""
     cells.refuse_unknown({"envs": (envs, ENVS), "algos": (algos, ALGORITHMS), "agents": (agents, AGENTS)})
-    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents)
+    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, only_trained)
     cells.run_commands(COMMANDS, command, experiment)
 
 
