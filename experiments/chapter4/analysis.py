@@ -76,7 +76,12 @@ def learning_curves(
         ax.set_ylabel("reward")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
-    for ax in axes.flat[len(panels) :]:
+    return save_panels(figure, axes, len(panels), path, title)
+
+
+def save_panels(figure: Any, axes: np.ndarray, n_panels: int, path: str | Path, title: str) -> Path:
+    """Writes a figure of panels as a PNG, the grid's unused axes blanked."""
+    for ax in axes.flat[n_panels:]:
         ax.axis("off")
     figure.suptitle(title, fontsize=11)
     figure.tight_layout()

@@ -13,6 +13,7 @@ matplotlib.use("Agg")  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from experiments.chapter4.analysis import save_panels  # noqa: E402
 from experiments.chapter5.statistics import Interval  # noqa: E402
 
 
@@ -31,13 +32,7 @@ def interval_figure(path: str | Path, panels: Mapping[str, Mapping[str, Interval
         ax.set_title(panel, fontsize=9)
         ax.set_xlabel(xlabel, fontsize=8)
         ax.grid(alpha=0.3, axis="x")
-    for ax in axes.flat[len(panels) :]:
-        ax.axis("off")
-    figure.suptitle(title, fontsize=10)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return Path(path)
+    return save_panels(figure, axes, len(panels), path, title)
 
 
 def profile_and_improvement_figure(
@@ -67,8 +62,4 @@ def profile_and_improvement_figure(
                 right.text(j, i, f"{improvement[i, j]:.2f}", ha="center", va="center", fontsize=6)
     right.set_title("P(row > column), averaged over the conditions", fontsize=9)
     figure.colorbar(image, ax=right, fraction=0.046)
-    figure.suptitle(title, fontsize=10)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return Path(path)
+    return save_panels(figure, np.array([left, right]), 2, path, title)
