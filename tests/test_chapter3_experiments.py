@@ -30,6 +30,12 @@ def test_the_tables_and_figures_are_written(results):
     record = json.loads((results / "cells" / "swapping_cn-2-md_maddpg.json").read_text())
     ours = record["metrics"]["return"]
     assert f"{ours['mean']:.2f} ± {ours['std']:.2f} (129.63 ± 47.26)" in table
+    best = record["best"]["metrics"]["return"]
+    final_and_best = table.split("## Final and best models")[1]
+    assert (
+        f"| Swapping CN | MD-MADDPG | {ours['mean']:.2f} ± {ours['std']:.2f} | {best['mean']:.2f} ± {best['std']:.2f} |"
+        in final_and_best
+    )
     assert record["episodes_per_seed"] * len(record["seeds"]) == budgets.get("smoke").final_episodes
     figures = (results / "figures.md").read_text()
     assert "Variance explained" in figures and "| Swapping CN | 2 | " in figures  # the traced episode's rule, its count
@@ -68,6 +74,24 @@ def test_the_scaling_table_has_a_row_and_a_reference_per_agent_count(tmp_path):
     assert f"| 3 | Reward | {ours['mean']:.2f} ± {ours['std']:.2f} (-4.02 ± 0.32) |" in table  # the thesis's MADDPG, 3 agents
     references = table.split("| # agents | scripted policy | random policy |")[1].splitlines()
     assert references[2].startswith("| 3 | ") and len(references) == 3  # one row, for the one agent count run
+
+
+def test_the_long_budget_is_the_thesis_s_episodes_with_the_reduced_networks():
+    long, reduced, thesis_budget = (budgets.get(name) for name in ("long", "reduced", "thesis"))
+    for env, episodes, length in (("sequential_cn", 60_000, 100), ("waterworld", 20_000, 1_000)):
+        config = long.config(env, "md_maddpg")
+        assert config.total_steps == pytest.approx(episodes * length, rel=0.002) and config.seeds == 3 == thesis_budget.seeds
+        small = reduced.config(env, "md_maddpg")
+        sizes = ("actor_hidden", "critic_hidden", "md_maddpg", "batch_size", "buffer_size")
+        assert all(getattr(config, name) == getattr(small, name) for name in sizes)
+
+
+def test_the_final_and_best_table_says_which_records_predate_the_best_model():
+    experiment = chapter3.Experiment(budgets.get("reduced"), envs=("cn",), algos=("maddpg",))
+    text = experiment.final_and_best()  # the committed record: nothing trained
+    record = json.loads((chapter3.ROOT / "reduced" / "cells" / "cn-2-maddpg.json").read_text())
+    final = record["metrics"]["return"]
+    assert f"| CN | MADDPG | {final['mean']:.2f} ± {final['std']:.2f} | — (trained before it was kept) | — |" in text
 
 
 def test_the_committed_records_still_read_without_the_best_model():

@@ -94,7 +94,32 @@ class Experiment:
         )
         text = self.heading("Table 3.1: five algorithms on six environments, two agents") + table
         references = self.references({thesis.ENV_LABELS[env]: (env, 2) for env in self.envs}, "Environment")
-        self.write("table_3_1.md", text + "\n" + references)
+        self.write("table_3_1.md", text + "\n" + references + "\n" + self.final_and_best())
+
+    def final_and_best(self) -> str:
+        """Table 3.1's reward of the final model (chapter 3's protocol) beside the best model's
+        by training reward (chapter 4's, section 4.4.1), over the same test episodes."""
+        lines = [
+            "| Environment | Algorithm | final model | best model | training reward of the best |",
+            "|---|---|---:|---:|---:|",
+        ]
+        for env in self.envs:
+            for algo in (a for a in self.algos if thesis.TABLE_3_1[env]["return"][a] is not None):
+                record = self.cell(env, algo)
+                final = analysis.format_cell(cells.cell_summary(record)["return"])
+                if "best" in record:
+                    best = analysis.format_cell(cells.cell_summary(record, "best")["return"])
+                    train = [r for r in record["best"]["train_return"] if r is not None]
+                    train_text = f"{np.mean(train):.2f}" if train else "—"
+                else:
+                    best, train_text = "— (trained before it was kept)", "—"
+                lines.append(f"| {thesis.ENV_LABELS[env]} | {thesis.ALGORITHM_LABELS[algo]} | {final} | {best} | {train_text} |")
+        intro = (
+            "## Final and best models\n\nThe final model's reward (the table above, chapter 3's protocol) beside the"
+            " best model's by training reward (the actors of the evaluation period whose exploration episodes had the"
+            " highest mean return; chapter 4's protocol, section 4.4.1), over the same test episodes.\n\n"
+        )
+        return intro + "\n".join(lines) + "\n"
 
     def references(self, rows: dict[str, tuple[str, int]], row_header: str) -> str:
         """The scripted and random policies' rewards on the same environments: the scale of
@@ -273,7 +298,7 @@ Command = Literal["table-3-1", "table-3-2", "table-3-3", "table-3-4", "table-3-5
 
 def main(
     command: tyro.conf.Positional[Command],
-    budget: Literal["smoke", "reduced", "thesis"] = "smoke",
+    budget: Literal["smoke", "reduced", "long", "thesis"] = "smoke",
     envs: tuple[str, ...] = ENVS,
     algos: tuple[str, ...] = thesis.ALGORITHMS,
     agents: tuple[int, ...] = thesis.N_AGENTS,

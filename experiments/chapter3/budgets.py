@@ -7,6 +7,11 @@
   (MD-MADDPG: encoder 64, M = H = E = 32, action selector 64), minibatches of 256, 2 seeds;
   Waterworld's replay buffer holds 250,000 transitions (its observations are 16 times
   larger, and 2 seeds of 10^6 would take 8 GB).
+- `long`: the thesis's episode counts (60,000 of 100 steps; Waterworld 20,000 of 1,000)
+  with the reduced budget's networks, minibatches and buffers, 3 seeds (the thesis's): at
+  the reduced budget none of the coordination tasks is solved, and a probe with these
+  networks at the thesis's episodes showed most of that gap was the budget, at minutes per
+  cell here (Waterworld about an hour). 60 evaluations: one every 1,000 episodes.
 - `thesis`: section 3.4.2: 60,000 episodes of 100 steps (Waterworld 20,000 of 1,000), the
   thesis's networks (`TrainConfig`'s defaults), minibatches of 1,024, 3 seeds.
 
@@ -112,6 +117,23 @@ BUDGETS: dict[str, Budget] = {
         eval_episodes=50,
         final_episodes=1_000,
         periods=10,
+        learning_starts=10_000,
+        batch_size=256,
+        buffer_size=1_000_000,
+        waterworld_buffer_size=250_000,
+        sizes=_SMALL_NETWORKS,
+        memory_sizes=(8, 16, 32, 64),
+        seed_study=5,
+    ),
+    "long": Budget(
+        name="long",
+        seeds=3,
+        episodes=60_000,
+        waterworld_episodes=20_000,
+        waterworld_episode_length=1_000,
+        eval_episodes=50,
+        final_episodes=1_000,
+        periods=60,
         learning_starts=10_000,
         batch_size=256,
         buffer_size=1_000_000,
