@@ -8,9 +8,11 @@ table-3-3 (Cooperative Navigation and its partially observable version with 3 to
 agents), table-3-4 (MD-MADDPG's ablations), table-3-5 (MD-MADDPG with its memory
 corrupted at evaluation), figures (3.3 and 3.4: PCA of what the agents write and read),
 seeds (figures 3.5 and 3.6: seed sensitivity, MANOVA), memory (figure 3.7: reward
-against memory size), all. Every run is vmapped over the budget's seeds. Results go to
-experiments/results/chapter3/<budget>/ next to the thesis's numbers; a cell already
-there is not trained again (delete its files to redo it).
+against memory size), memory-probe (whether the memory carries information: the device
+swapped between episodes or reset each step, and a decoder of the partner's position),
+all. Every run is vmapped over the budget's seeds. Results go to
+experiments/results/chapter3/<budget>/ next to the thesis's numbers; a cell already there
+is not trained again (delete its files to redo it).
 """
 
 from __future__ import annotations
@@ -24,8 +26,9 @@ import numpy as np
 import tyro
 
 import envs
+from envs.core.wrappers import unwrapped
 from experiments import cells
-from experiments.chapter3 import analysis, budgets, communication
+from experiments.chapter3 import analysis, budgets, communication, memory_probe
 from experiments.chapter3 import thesis_numbers as thesis
 from marljax import report
 from marljax.train import make_trainer
@@ -33,6 +36,7 @@ from marljax.train import make_trainer
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter3"
 ENVS = tuple(thesis.ENV_METRICS)
 FIGURE_ENVS = ("sequential_cn", "swapping_cn", "sync_cn", "waterworld")
+PROBE_ENVS = ("sequential_cn", "swapping_cn", "sync_cn")  # memory-probe: the coordination tasks with a partner to locate
 FIGURE_CANDIDATES = 30  # episodes traced for figures 3.3, 3.4; `analysis.choose_episode` picks one
 SEED_STUDY_VARIABLES = "reward, distance travelled"  # the MANOVA's dependent variables, figures 3.5, 3.6
 ABLATIONS = {"no_context": {"memory_context": False}, "no_read": {"memory_read": False}, "no_write": {"memory_write": False}}
@@ -280,6 +284,53 @@ class Experiment:
         text += f"| Memory size | Reward |\n|---:|---:|\n{rows}\n"
         self.write("memory.md", text)
 
+    def memory_probe(self) -> None:
+        """Whether the memory carries information (memory_probe.py): the return with the device
+        swapped for another episode's or reset each step, and the partner's position decoded
+        with and without the read, per seed of table 3.1's MD-MADDPG cells."""
+        envs_run = [e for e in PROBE_ENVS if e in self.envs]
+        if not envs_run:
+            return print(f"memory-probe: none of {', '.join(PROBE_ENVS)} among --envs; skipped")
+        lines = [
+            "| Environment | seed | return | swapped - none | reset - none | partner R², obs | obs + read |"
+            " partner unseen: obs | obs + read | unseen steps |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        n_episodes = max(2, self.budget.final_episodes // self.budget.seeds)
+        for env in envs_run:
+            record = self.cell(env, "md_maddpg")
+            config, actors = cells.load_actors(self.out, record)
+            trainer = make_trainer(config)
+            vision = float(getattr(unwrapped(trainer.env).resolve(None), "vision_radius", float("inf")))
+            for s, seed in enumerate(record["seeds"]):
+                actor = jax.tree.map(lambda x, s=s: x[s], actors)
+                key = jax.random.key(seed)  # the same episodes (resets) under every intervention: paired differences
+                played = {i: memory_probe.play_intervened(trainer, actor, key, n_episodes, i) for i in memory_probe.INTERVENTIONS}
+                base = played["none"]["return"]
+                diffs = [paired(played[i]["return"] - base) for i in ("swapped", "reset")]
+                probe = memory_probe.partner_probe(played["none"], vision)
+                r2 = [f"{probe[k]:.3f}" for k in ("all/obs", "all/obs_read", "unseen/obs", "unseen/obs_read")]
+                lines.append(
+                    f"| {thesis.ENV_LABELS[env]} | {seed} | {base.mean():.2f} ± {base.std():.2f} | {diffs[0]} | {diffs[1]}"
+                    f" | {' | '.join(r2)} | {probe['unseen_fraction']:.1%} |"
+                )
+        text = self.heading("Does MD-MADDPG's memory carry information? (sections 3.5, 3.6)")
+        text += (
+            f"Each seed's greedy policy plays {n_episodes} episodes three times from the same resets: as trained, with the"
+            " device swapped for another episode's at the same step, and with it reset to the episode's start at every step"
+            " (memory_probe.py). The differences are paired, mean ± standard error over episodes. Partner R²: a ridge"
+            " decoder of the partner's relative position, fitted on half the episodes and scored on the other half, from"
+            " the reader's observation alone and with its read r_i; 'unseen' restricts both to the steps where the partner"
+            " is beyond the reader's vision radius (nan where fewer than 50 such steps; the tasks with full observation"
+            " have none).\n\n"
+        )
+        self.write("memory_probe.md", text + "\n".join(lines) + "\n")
+
+
+def paired(differences: np.ndarray) -> str:
+    """Mean ± standard error of paired per-episode differences."""
+    return f"{differences.mean():+.2f} ± {differences.std(ddof=1) / np.sqrt(len(differences)):.2f}"
+
 
 COMMANDS = {
     "table-3-1": Experiment.table_3_1,
@@ -290,10 +341,13 @@ COMMANDS = {
     "figures": Experiment.figures,
     "seeds": Experiment.seeds,
     "memory": Experiment.memory,
+    "memory-probe": Experiment.memory_probe,
 }
 
 
-Command = Literal["table-3-1", "table-3-2", "table-3-3", "table-3-4", "table-3-5", "figures", "seeds", "memory", "all"]
+Command = Literal[
+    "table-3-1", "table-3-2", "table-3-3", "table-3-4", "table-3-5", "figures", "seeds", "memory", "memory-probe", "all"
+]
 
 
 def main(
