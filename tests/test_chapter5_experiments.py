@@ -161,3 +161,21 @@ def test_every_command_writes_its_results_from_the_records(results):
     iqm = statistics.iqm(seeds[:, None])  # two seeds: the trimmed mean of two is their mean
     assert f"| Extreme conditions | MADDPG | {iqm:.2f} [" in text
     assert "| Extreme conditions | " in text.split("## The thesis's rankings")[1]
+
+
+def test_the_thesis_s_rankings_are_checked_pair_by_pair():
+    def record(level, spread=1.0):
+        return {"best": {"metrics": {"return": {"per_seed_mean": list(level + spread * np.arange(-2.0, 3.0))}}}}
+
+    def seed_scores(rec, metric):
+        return np.asarray(rec["best"]["metrics"][metric]["per_seed_mean"])
+
+    experiment = chapter5.Experiment(budgets.get("smoke"))
+    # The thesis orders Normal conditions MAAC > MADDPG > DDPG; ours agree, each clear of the next.
+    clear = {"drones_normal": {"ddpg": record(-200), "maddpg": record(-100), "maac": record(-50)}}
+    row = experiment.thesis_claims(clear, seed_scores, {"reps": 300}).splitlines()[-1]
+    assert row == "| Normal conditions | MAAC | — | MAAC | MAAC, CDC, MADDPG, IS | 3 / 0 / 0 of 3 | MADDPG, MAAC |"
+    # Reversed and overlapping: MAAC below DDPG, MADDPG indistinguishable from DDPG.
+    mixed = {"drones_normal": {"ddpg": record(-100, 30), "maddpg": record(-101, 30), "maac": record(-300)}}
+    row = experiment.thesis_claims(mixed, seed_scores, {"reps": 300}).splitlines()[-1]
+    assert row == "| Normal conditions | DDPG | MADDPG | MAAC | MAAC, CDC, MADDPG, IS | 0 / 2 / 1 of 3 | — |"
