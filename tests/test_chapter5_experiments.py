@@ -65,6 +65,13 @@ def test_verdicts_of_clear_and_unclear_differences():
     assert statistics.verdict(same["a", "b"]) == "unresolved"
 
 
+def test_the_batched_pairwise_bootstrap_agrees_with_the_generic_one():
+    x = np.random.default_rng(3).normal(size=(5, 6))
+    batched = statistics.pairwise({"x": x + 0.3, "y": x}, reps=3_000)["x", "y"]
+    generic = statistics.bootstrap_interval(statistics.probability_of_improvement, x + 0.3, x, reps=3_000)
+    assert batched[0] == generic[0] and np.allclose(batched[1:], generic[1:], atol=0.03)
+
+
 def test_profiles_normalisation_and_optimality_gap():
     scores = np.array([[0.0, 0.5], [1.0, 2.0]])
     assert statistics.performance_profile(scores, np.array([-1.0, 0.25, 0.75, 1.5])).tolist() == [1.0, 0.75, 0.5, 0.25]

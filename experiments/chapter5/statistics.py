@@ -89,11 +89,21 @@ def verdict(interval: Interval) -> str:
     return "better" if low > 0.5 else "worse" if high < 0.5 else "unresolved"
 
 
-def pairwise(scores: Mapping[str, Scores], **bootstrap) -> dict[tuple[str, str], Interval]:
-    """P(X > Y) with its interval for every ordered pair of different algorithms."""
-    return {
-        (a, b): bootstrap_interval(probability_of_improvement, scores[a], scores[b], **bootstrap)
-        for a in scores
-        for b in scores
-        if a != b
-    }
+def pairwise(
+    scores: Mapping[str, Scores], reps: int = 2_000, confidence: float = 0.95, seed: int = 0
+) -> dict[tuple[str, str], Interval]:
+    """P(X > Y) with its interval for every ordered pair of different algorithms: the
+    stratified bootstrap of `bootstrap_interval`, every resample of every algorithm drawn
+    once and every pair's statistic computed on all resamples at once."""
+    rng = np.random.default_rng(seed)
+    arrays = {a: np.asarray(s, dtype=float) for a, s in scores.items()}
+    samples = {a: np.stack([stratified_resample(rng, s) for _ in range(reps)]) for a, s in arrays.items()}  # [R, runs, T]
+    bounds = [(1 - confidence) / 2, (1 + confidence) / 2]
+    out = {}
+    for a in arrays:
+        for b in arrays:
+            if a != b:
+                wins = (np.sign(samples[a][:, :, None, :] - samples[b][:, None, :, :]).mean(axis=(1, 2)) + 1) / 2
+                low, high = np.quantile(wins.mean(axis=-1), bounds)  # the mean over tasks of each resample
+                out[a, b] = (probability_of_improvement(arrays[a], arrays[b]), float(low), float(high))
+    return out
