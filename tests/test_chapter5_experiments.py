@@ -76,6 +76,7 @@ def test_profiles_normalisation_and_optimality_gap():
     scores = np.array([[0.0, 0.5], [1.0, 2.0]])
     assert statistics.performance_profile(scores, np.array([-1.0, 0.25, 0.75, 1.5])).tolist() == [1.0, 0.75, 0.5, 0.25]
     assert statistics.optimality_gap(scores) == pytest.approx((1 + 0.5 + 0 + 0) / 4)
+    assert statistics.median_of_means(np.array([[0.0, 1.0, 5.0], [2.0, 3.0, 7.0]])) == pytest.approx(2.0)  # of 1, 2, 6
     normalised = statistics.normalise(np.array([[-300.0, -100.0]]), np.array([-400.0, -200.0]), np.array([-100.0, -100.0]))
     assert normalised.tolist() == [[pytest.approx(1 / 3), pytest.approx(1.0)]]
     profile, low, high = statistics.profile_band(scores, np.array([0.25]), reps=200)

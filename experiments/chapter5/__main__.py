@@ -190,12 +190,12 @@ class Experiment:
         }
         if normalised:
             text += f"\n## Over the {len(records)} conditions (normalised reward)\n\n"
-            text += "| Algorithm | IQM | mean | median | optimality gap |\n|---|---:|---:|---:|---:|\n"
+            text += "| Algorithm | IQM | mean | median of the conditions' means | optimality gap |\n|---|---:|---:|---:|---:|\n"
             aggregate = {}
             for a, scores in normalised.items():
                 estimates = [
                     statistics.bootstrap_interval(f, scores, **boot)
-                    for f in (statistics.iqm, np.mean, np.median, statistics.optimality_gap)
+                    for f in (statistics.iqm, np.mean, statistics.median_of_means, statistics.optimality_gap)
                 ]
                 aggregate[thesis.ALGORITHM_LABELS[a]] = estimates[0]
                 text += f"| {thesis.ALGORITHM_LABELS[a]} | " + " | ".join(format_interval(e) for e in estimates) + " |\n"

@@ -33,6 +33,11 @@ def iqm(scores: Scores) -> float:
     return float(trim_mean(np.asarray(scores, dtype=float).ravel(), proportiontocut=0.25))
 
 
+def median_of_means(scores: Scores) -> float:
+    """The median over tasks of each task's mean over runs (rliable's aggregate median)."""
+    return float(np.median(np.asarray(scores, dtype=float).mean(axis=0)))
+
+
 def optimality_gap(scores: Scores, target: float = 1.0) -> float:
     """How far the runs fall short of `target` on average (1: the scripted reference)."""
     return float(np.mean(np.maximum(target - np.asarray(scores, dtype=float), 0.0)))
