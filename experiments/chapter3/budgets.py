@@ -125,23 +125,6 @@ BUDGETS: dict[str, Budget] = {
         memory_sizes=(8, 16, 32, 64),
         seed_study=5,
     ),
-    "long": Budget(
-        name="long",
-        seeds=3,
-        episodes=60_000,
-        waterworld_episodes=20_000,
-        waterworld_episode_length=1_000,
-        eval_episodes=50,
-        final_episodes=1_000,
-        periods=60,
-        learning_starts=10_000,
-        batch_size=256,
-        buffer_size=1_000_000,
-        waterworld_buffer_size=250_000,
-        sizes=_SMALL_NETWORKS,
-        memory_sizes=(8, 16, 32, 64),
-        seed_study=5,
-    ),
     "thesis": Budget(
         name="thesis",
         seeds=3,
@@ -160,6 +143,17 @@ BUDGETS: dict[str, Budget] = {
         seed_study=5,
     ),
 }
+
+
+# The thesis's episode counts and seeds on the reduced budget's networks, minibatches and buffers.
+BUDGETS["long"] = dataclasses.replace(
+    BUDGETS["reduced"],
+    name="long",
+    seeds=BUDGETS["thesis"].seeds,
+    episodes=BUDGETS["thesis"].episodes,
+    waterworld_episodes=BUDGETS["thesis"].waterworld_episodes,
+    periods=60,  # an evaluation every 1,000 episodes (Waterworld 333)
+)
 
 
 def get(name: str) -> Budget:
