@@ -158,6 +158,21 @@ def refuse_unknown(choices: dict[str, tuple[Sequence[Any], Sequence[Any]]]) -> N
             raise SystemExit(f"error: unknown {name} {unknown}; allowed: {', '.join(map(str, allowed))}")
 
 
+def machines(out: Path) -> str:
+    """The machines that trained the cells in `out/cells`, as their records name them, for a
+    results file's heading: a table rewritten from cells trained earlier (`--only-trained`)
+    must not name the machine that rewrote it. Records from before the field name none; with
+    none named, the machine writing the file is said to be only that."""
+    named = [json.loads(p.read_text()).get("machine") for p in (out / "cells").glob("*.json") if p.name != "index.json"]
+    found = sorted({m for m in named if m})
+    if not found:
+        return f"Machine: not in the cells' records (this file written on {report.machine()})"
+    unnamed = sum(m is None for m in named)
+    return f"Machine{'s' if len(found) > 1 else ''}: {'; '.join(found)}" + (
+        f" ({unnamed} older records name none)" if unnamed else ""
+    )
+
+
 def write_result(out: Path, name: str, text: str) -> None:
     """A table or note of an experiment, `out/name`, said on the terminal."""
     out.mkdir(parents=True, exist_ok=True)

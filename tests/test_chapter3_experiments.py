@@ -106,3 +106,15 @@ def test_the_committed_records_still_read_without_the_best_model():
         cells.cell_summary(record, "best")
     with pytest.raises(ValueError, match="no best model's actors"):
         cells.load_actors(out, record, "best")
+
+
+def test_a_results_heading_names_the_machines_that_trained_its_cells(tmp_path):
+    """A table rewritten from cells trained elsewhere names their machines, not the writer's;
+    records from before the field say so."""
+    (tmp_path / "cells").mkdir()
+    assert cells.machines(tmp_path).startswith("Machine: not in the cells' records (this file written on ")
+    for name, machine in (("a", "CPU A"), ("b", "CPU B"), ("c", "CPU A"), ("d", None)):
+        record = {"name": name} | ({"machine": machine} if machine else {})
+        (tmp_path / "cells" / f"{name}.json").write_text(json.dumps(record))
+    (tmp_path / "cells" / "index.json").write_text(json.dumps(["a", "b", "c", "d"]))
+    assert cells.machines(tmp_path) == "Machines: CPU A; CPU B (1 older records name none)"

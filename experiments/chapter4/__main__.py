@@ -31,7 +31,6 @@ from experiments import cells
 from experiments.chapter4 import analysis, budgets
 from experiments.chapter4 import thesis_numbers as thesis
 from experiments.communication import play_messages
-from marljax import report
 from marljax.sweep import evaluate_seeds, evaluation_keys
 from marljax.train import make_trainer
 
@@ -136,7 +135,7 @@ class Experiment:
             f"# {title}\n\nBudget `{b.name}`: {episodes}, an evaluation every {b.episodes_per_period:,} episodes,"
             f" seeds {', '.join(map(str, b.seed_numbers()))}, minibatches of {b.batch_size}, {sizes};"
             f" {b.test_episodes} test episodes per seed of the best model by training reward (greedy policies)."
-            f" Machine: {report.machine()}, jax {jax.__version__}. Each cell: ours mean ± std over all test episodes"
+            f" {cells.machines(self.out)}, jax {jax.__version__}. Each cell: ours mean ± std over all test episodes"
             " of all seeds (the thesis's in brackets).\n\n"
         )
 

@@ -31,7 +31,6 @@ from experiments.chapter4 import analysis as tables
 from experiments.chapter4.__main__ import curve
 from experiments.chapter5 import analysis, budgets, statistics
 from experiments.chapter5 import thesis_numbers as thesis
-from marljax import report
 
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter5"
 ALGORITHMS: tuple[str, ...] = thesis.THESIS_ALGORITHMS
@@ -76,7 +75,7 @@ class Experiment:
             f"# {title}\n\nBudget `{b.name}`: {episodes:,} training episodes of 75 steps per condition (budgets.py says why),"
             f" {budgets.N_DRONES} drones, an evaluation every {b.episodes_per_period:,} episodes, seeds"
             f" {', '.join(map(str, b.seed_numbers()))}, minibatches of {b.batch_size}, {sizes}; {b.test_episodes} test"
-            f" episodes per seed of the best model by training reward (greedy policies). Machine: {report.machine()},"
+            f" episodes per seed of the best model by training reward (greedy policies). {cells.machines(self.out)},"
             f" jax {jax.__version__}.\n\n"
         )
 
