@@ -2,6 +2,7 @@
 the thesis's table 5.4 as printed, the budgets as section 5.4 and budgets.py say, refusals,
 tables from the cells there; and (make test-slow) every command at the smoke budget."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -99,12 +100,26 @@ def test_transcription_matches_the_thesis_text():
     assert all(set(named) <= set(thesis.THESIS_ALGORITHMS) for named in thesis.BEST_NAMED.values())
 
 
+def widths_of(config) -> list[tuple[int, ...]]:
+    """Every layer width and vector size of `config`'s algorithm (its own settings included)."""
+    found = [config.actor_hidden, config.critic_hidden]
+    group = getattr(config, config.algo, None)
+    for field in dataclasses.fields(group) if group is not None else ():
+        value = getattr(group, field.name)
+        if field.name.endswith(("_hidden", "_size")):
+            found.append(tuple(value) if isinstance(value, tuple) else (value,))
+    return found
+
+
 def test_the_budgets_follow_section_5_4():
     b = budgets.get("thesis")
     config = b.config("drones_extreme", budgets.N_DRONES, "cdc")
     assert (config.total_steps, config.learning_starts, config.eval_every) == (30_000 * 75, 1_000 * 75, 1_000 * 75)
     assert derive(config).n_periods == 29 and config.n_agents == 4
     assert config.actor_hidden == config.critic_hidden == (64, 64)
+    for algo in chapter5.ALGORITHMS:  # section 5.4's 64-unit layers: no module of any algorithm wider
+        widths = [w for value in widths_of(b.config("drones_normal", 4, algo)) for w in value]
+        assert max(widths) == 64, (algo, widths)
     assert (config.lr_actor, config.lr_critic, config.tau, config.update_every) == (1e-4, 1e-3, 0.01, 100)
     assert config_seeds(config) == list(thesis.SEEDS)
     assert budgets.get("reduced").config("drones_normal", 4, "ddpg").total_steps == 3_000 * 75

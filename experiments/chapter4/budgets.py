@@ -33,11 +33,18 @@ _THESIS_NETWORKS = {"actor_hidden": (64, 64), "critic_hidden": (64, 64)}
 _TINY_NETWORKS = {"actor_hidden": (16,), "critic_hidden": (16,), "attention_heads": 2}
 #: Settings of one algorithm's own group, applied to its cells only (and only where the
 #: algorithm is built: the group exists once it is). "Every module" includes Intention
-#: Sharing's environment model, whose library default is its reference code's 128-64-128.
-_THESIS_ALGORITHM_SETTINGS = {"intention_sharing": {"model_hidden": (64, 64)}}
+#: Sharing's environment model, whose library default is its reference code's 128-64-128,
+#: and MD-MADDPG's device (chapter 5's table 5.4 runs it; section 5.4 says 64-unit layers),
+#: whose library defaults are chapter 3's section 3.4.2 (encoder 512, E = H = M = 200,
+#: action selector 256): every layer and vector of it is 64 here.
+_THESIS_ALGORITHM_SETTINGS = {
+    "intention_sharing": {"model_hidden": (64, 64)},
+    "md_maddpg": {"encoder_hidden": (64,), "embedding_size": 64, "context_size": 64, "memory_size": 64, "action_hidden": (64,)},
+}
 _TINY_ALGORITHM_SETTINGS = {
     "cdc": {"message_size": 8, "grid_points": 20, "cdc_hidden": (16,), "lstm_size": 16},
     "intention_sharing": {"model_hidden": (16,)},
+    "md_maddpg": {"encoder_hidden": (16,), "embedding_size": 8, "context_size": 8, "memory_size": 8, "action_hidden": (16,)},
 }
 
 
