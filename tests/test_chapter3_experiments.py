@@ -36,7 +36,7 @@ def test_the_tables_and_figures_are_written(results):
         f"| Swapping CN | MD-MADDPG | {ours['mean']:.2f} ± {ours['std']:.2f} | {best['mean']:.2f} ± {best['std']:.2f} |"
         in final_and_best
     )
-    assert record["episodes_per_seed"] * len(record["seeds"]) == budgets.get("smoke").final_episodes
+    assert record["episodes_per_seed"] == budgets.get("smoke").test_episodes_per_seed
     figures = (results / "figures.md").read_text()
     assert "Variance explained" in figures and "| Swapping CN | 2 | " in figures  # the traced episode's rule, its count
     assert "MANOVA p" in (results / "seeds.md").read_text()
@@ -84,6 +84,9 @@ def test_the_long_budget_is_the_thesis_s_episodes_with_the_reduced_networks():
         small = reduced.config(env, "md_maddpg")
         sizes = ("actor_hidden", "critic_hidden", "md_maddpg", "batch_size", "buffer_size")
         assert all(getattr(config, name) == getattr(small, name) for name in sizes)
+    # 1,000 test episodes shared between 3 seeds in whole episodes: the heading says 999.
+    assert long.config("cn", "maddpg").final_eval_episodes == long.test_episodes_per_seed == 333
+    assert "evaluation over 999 episodes in all (333 per seed" in chapter3.Experiment(long, envs=("cn",)).heading("T")
 
 
 def test_the_final_and_best_table_says_which_records_predate_the_best_model():

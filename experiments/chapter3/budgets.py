@@ -15,8 +15,8 @@
 - `thesis`: section 3.4.2: 60,000 episodes of 100 steps (Waterworld 20,000 of 1,000), the
   thesis's networks (`TrainConfig`'s defaults), minibatches of 1,024, 3 seeds.
 
-Every budget evaluates 1,000 episodes in all after training (shared between its seeds), as
-the thesis's tables do.
+Every budget evaluates 1,000 episodes in all after training, as the thesis's tables do, shared
+between its seeds in whole episodes (3 seeds: 333 each, 999 in all).
 """
 
 from __future__ import annotations
@@ -85,9 +85,14 @@ class Budget:
             buffer_size=self.waterworld_buffer_size if waterworld else self.buffer_size,
             batch_size=self.batch_size,
             eval_episodes=self.eval_episodes,
-            final_eval_episodes=max(1, self.final_episodes // self.seeds),
+            final_eval_episodes=self.test_episodes_per_seed,
         )
         return config.replace(**{**self.sizes, **changes})
+
+    @property
+    def test_episodes_per_seed(self) -> int:
+        """`final_episodes` shared between the seeds (3 seeds test 333 each, 999 in all)."""
+        return max(1, self.final_episodes // self.seeds)
 
 
 BUDGETS: dict[str, Budget] = {
