@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -40,9 +39,7 @@ ACTOR_FILES: dict[str, str] = {"final": "actor", "best": "best"}  # <name>.<this
 
 def write_atomically(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_bytes(data)
-    os.replace(temporary, path)
+    report.write_atomically(path, data)
 
 
 def evaluate(config: TrainConfig, actors: Any, message_noise: float = 0.0, env: Any = None) -> dict:
@@ -150,9 +147,12 @@ def cell_summary(record: dict, model: Model = "final") -> dict:
 
 
 def refuse_unknown(choices: dict[str, tuple[Sequence[Any], Sequence[Any]]]) -> None:
-    """Exits with what is allowed when a command-line choice is not: `choices` maps an
-    option's name to (what was chosen, what is allowed)."""
+    """Exits with what is allowed when a command-line choice is not, or is empty (a command
+    would write empty tables over the results): `choices` maps an option's name to (what was
+    chosen, what is allowed)."""
     for name, (chosen, allowed) in choices.items():
+        if not chosen:
+            raise SystemExit(f"error: --{name.replace('_', '-')} chose nothing; allowed: {', '.join(map(str, allowed))}")
         unknown = [x for x in chosen if x not in allowed]
         if unknown:
             raise SystemExit(f"error: unknown {name} {unknown}; allowed: {', '.join(map(str, allowed))}")

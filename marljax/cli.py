@@ -22,6 +22,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 import envs
+from envs.core.environment import is_integer
 from marljax import algorithms, report
 from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
@@ -85,7 +86,8 @@ class Eval:
     run_dir: tyro.conf.Positional[Path]
     """A run folder written by `marljax train`."""
     episodes: int | None = None
-    """Episodes per seed (default: the run's final_eval_episodes)."""
+    """Episodes per seed (default: the run's final_eval_episodes); another count writes
+    eval_episodes_<N>.{json,md}, leaving the training's own evaluation as it is."""
     message_noise: float = 0.0
     """Standard deviation of Gaussian noise added to the agents' messages (MD-MADDPG's memory,
     section 3.6.2); the results go to eval_message_noise_<std>.{json,md}."""
@@ -99,7 +101,10 @@ class Eval:
         if not (self.run_dir / "config.json").exists():
             raise ValueError(f"{self.run_dir} is not a run folder (no config.json)")
         config = load_config(self.run_dir)
-        if self.episodes is not None:
+        if self.episodes is not None and (not is_integer(self.episodes) or self.episodes < 1):
+            raise ValueError(f"--episodes must be an integer >= 1 (episodes per seed), got {self.episodes!r}")
+        other_count = self.episodes is not None and self.episodes != config.final_eval_episodes
+        if other_count:
             config = config.replace(final_eval_episodes=self.episodes)
         trainer = make_trainer(config)
         env = None if self.n_agents is None else config.replace(n_agents=self.n_agents).make_env()
@@ -115,6 +120,8 @@ class Eval:
         summary = report.summarise(env, per_episode)
         seeds = config_seeds(config)
         name = "eval"
+        if other_count:
+            name += f"_episodes_{self.episodes}"
         if self.message_noise:
             name += f"_message_noise_{self.message_noise:g}"
         if self.n_agents is not None:

@@ -16,6 +16,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def write_atomically(path: Path, data: str | bytes) -> None:
+    """`path` whole or not at all: a temporary file beside it, on disk, then renamed over it."""
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(temporary, "wb") as file:
+        file.write(data.encode() if isinstance(data, str) else data)
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(temporary, path)
+
+
 def machine() -> str:
     """The CPU model, core count, system and JAX platform, for results files."""
     cpu = platform.processor() or "unknown CPU"
@@ -58,10 +68,11 @@ def write_evaluation(
     """<name>.json (every metric) and <name>.md (the table's rows) in the run folder."""
     record = {"env": env.name, "algo": algo, "episodes_per_seed": n_episodes, "seeds": seeds, "metrics": summary}
     json_path, table_path = run_dir / f"{name}.json", run_dir / f"{name}.md"
-    json_path.write_text(json.dumps(record, indent=2) + "\n")
-    table_path.write_text(
+    write_atomically(json_path, json.dumps(record, indent=2) + "\n")
+    write_atomically(
+        table_path,
         f"Evaluation of {algo} on {env.name} ({env.n_agents} agents):"
-        f" {n_episodes} episodes per seed, seeds {seeds}, greedy policy.\n\n" + table(env, algo, summary)
+        f" {n_episodes} episodes per seed, seeds {seeds}, greedy policy.\n\n" + table(env, algo, summary),
     )
     return json_path, table_path
 

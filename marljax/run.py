@@ -146,7 +146,7 @@ def _write_config(run_dir: Path, config: TrainConfig, overwrite: bool) -> None:
             )
     else:
         try:
-            path.write_text(json.dumps(config_to_json(config), indent=2) + "\n")
+            report.write_atomically(path, json.dumps(config_to_json(config), indent=2) + "\n")
         except OSError as error:
             raise ValueError(f"cannot write {path}: {error.strerror or error}") from None
 
@@ -229,7 +229,7 @@ def run(
             where = f"after all {total} evaluation periods (saved); run the same command again for the final evaluation"
         else:
             where = f"after evaluation period {saved} of {total} (saved in {checkpointer.directory / str(saved)});"
-            where += " run the same command again to resume from there"
+            where += " run the same command again, without --overwrite, to resume from there"
         raise RunInterrupted(f"stopped by Ctrl-C {where}") from None
     finally:
         if logger is not None:
@@ -270,11 +270,12 @@ def _append_line(path: Path, record: dict) -> None:
 def read_history(run_dir: Path, done: int) -> list[dict]:
     """The logged periods up to the restored checkpoint; later lines are dropped (their
     periods run again) and the file rewritten to match. An unreadable last line is what a
-    kill mid-write leaves, and is dropped; one before it is damage, refused."""
+    kill mid-write leaves, and is dropped; one before it is damage, refused. Each period's
+    line is on disk before its checkpoint, so a log without every period up to the
+    checkpoint's was damaged or removed, and is refused too."""
     path = run_dir / "metrics.jsonl"
-    if not path.exists():
-        return []
-    lines = [(number, line) for number, line in enumerate(path.read_text().splitlines(), 1) if line.strip()]
+    text = path.read_text() if path.exists() else ""
+    lines = [(number, line) for number, line in enumerate(text.splitlines(), 1) if line.strip()]
     history = []
     for number, line in lines:
         try:
@@ -290,8 +291,25 @@ def read_history(run_dir: Path, done: int) -> list[dict]:
             )
         history.append(record)
     history = [record for record in history if record["period"] <= done]
-    path.write_text("".join(json.dumps(record) + "\n" for record in history))
+    periods = [record["period"] for record in history]
+    if periods != list(range(1, done + 1)):
+        raise ValueError(
+            f"{path} does not hold periods 1 to {done} of the checkpoint (it holds {_spans(periods) or 'none'}): the"
+            " learning curve cannot be rebuilt; restore the file, or start again with --overwrite"
+        )
+    report.write_atomically(path, "".join(json.dumps(record) + "\n" for record in history))
     return history
+
+
+def _spans(periods: list[int]) -> str:
+    """`[1, 2, 3, 5]` -> "1-3, 5"."""
+    spans: list[list[int]] = []
+    for period in periods:
+        if spans and period == spans[-1][1] + 1:
+            spans[-1][1] = period
+        else:
+            spans.append([period, period])
+    return ", ".join(f"{a}-{b}" if a != b else f"{a}" for a, b in spans)
 
 
 def _plot(run_dir: Path, config: TrainConfig, history: list[dict]) -> None:

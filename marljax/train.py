@@ -598,6 +598,13 @@ def make_learner(config: TrainConfig) -> Learner:
     env, algorithm, derived = validate(config)
     settings = config.settings()
     sequence_length = algorithm.sequence_length(settings)
+    room = min(config.buffer_size // config.n_envs, derived.warmup_steps)
+    if sequence_length > room:
+        raise ValueError(
+            f"{config.algo} replays sequences of {sequence_length} steps of each environment (ST-MARL: burn_in + 1):"
+            f" they must fit in the buffer (buffer_size / n_envs = {config.buffer_size // config.n_envs} steps) and in"
+            f" the warm-up (learning_starts / n_envs = {derived.warmup_steps} steps); lower burn_in or raise those"
+        )
     venv = envs.VecEnv(env, config.n_envs)
     networks = algorithm.build(env.obs_dim, env.action_size, config, settings)
     learner = Learner(

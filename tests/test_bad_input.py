@@ -151,9 +151,19 @@ def test_a_cut_last_metrics_line_is_dropped(tmp_path):
     assert [r["period"] for r in read_history(tmp_path, 2)] == [1, 2]
     assert (tmp_path / "metrics.jsonl").read_text() == "".join(whole)
     write_log(tmp_path, *whole, whole[0][:10] + "\n\n")  # a cut line, newline and all
-    assert [r["period"] for r in read_history(tmp_path, 5)] == [1, 2]
+    assert [r["period"] for r in read_history(tmp_path, 2)] == [1, 2]
     write_log(tmp_path, *whole, json.dumps({"period": 3}) + "\n")  # a whole line past the checkpoint
     assert [r["period"] for r in read_history(tmp_path, 2)] == [1, 2]
+
+
+def test_a_log_without_every_period_of_the_checkpoint_is_refused(tmp_path):
+    write_log(tmp_path, *[json.dumps({"period": p}) + "\n" for p in (1, 2, 4)])
+    with pytest.raises(ValueError, match="does not hold periods 1 to 4 of the checkpoint \\(it holds 1-2, 4\\)"):
+        read_history(tmp_path, 4)
+    (tmp_path / "metrics.jsonl").unlink()
+    with pytest.raises(ValueError, match="does not hold periods 1 to 3 of the checkpoint \\(it holds none\\).*--overwrite"):
+        read_history(tmp_path, 3)
+    assert read_history(tmp_path, 0) == []  # nothing saved yet: nothing to hold
 
 
 def test_a_damaged_metrics_line_before_the_last_is_refused(tmp_path):
@@ -203,7 +213,9 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
     assert process.returncode == 130, stderr
     assert "Traceback" not in stderr and "Event loop" not in stderr
     saved = int(stderr.split("after evaluation period ")[1].split()[0])
-    assert f"of {periods} (saved in" in stderr and "run the same command again to resume from there" in stderr
+    assert (
+        f"of {periods} (saved in" in stderr and "run the same command again, without --overwrite, to resume from there" in stderr
+    )
     run_dir = tmp_path / "stopped"
     assert [json.loads(line)["period"] for line in log.read_text().splitlines()] == list(range(1, saved + 1))
     before = log.read_text()

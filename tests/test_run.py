@@ -133,13 +133,17 @@ def test_cli_list_and_errors(capsys, tmp_path):
         cli.main(["eval", str(tmp_path)])
 
 
-def test_cli_eval_rewrites_the_table(finished, capsys, tmp_path):
+def test_cli_eval_writes_another_episode_count_beside_the_training_s(finished, capsys, tmp_path):
     config, whole = finished
     shutil.copytree(whole.run_dir, tmp_path / "copy")
+    trained = (tmp_path / "copy" / "eval.json").read_text()
     cli.main(["eval", str(tmp_path / "copy"), "--episodes", "8"])
     out = capsys.readouterr().out
     assert "checkpoint after 2 of 2" in out and "Reward" in out
-    assert json.loads((tmp_path / "copy" / "eval.json").read_text())["episodes_per_seed"] == 8
+    assert json.loads((tmp_path / "copy" / "eval_episodes_8.json").read_text())["episodes_per_seed"] == 8
+    assert (tmp_path / "copy" / "eval.json").read_text() == trained  # the training's own evaluation stays
+    with pytest.raises(SystemExit, match="--episodes must be an integer >= 1 \\(episodes per seed\\), got 0"):
+        cli.main(["eval", str(tmp_path / "copy"), "--episodes", "0"])
     with pytest.raises(SystemExit, match="message_noise needs an algorithm whose agents exchange messages; maddpg"):
         cli.main(["eval", str(tmp_path / "copy"), "--message-noise", "1.0"])
     # CN's observations grow with N (the N-independent case is tests/test_conformance.py's).

@@ -86,6 +86,18 @@ def test_it_replays_sequences_of_the_burn_in_and_one_step():
         ({"order": "both"}, "order must be 'graph_then_lstm' or 'lstm_then_graph'"),
         ({"graph_heads": 3}, "graph_heads must be an integer >= 1 that divides the last actor_hidden width 8"),
         ({"burn_in": -1}, "burn_in must be an integer >= 0"),
+        (  # 10 environments: 100 warm-up steps each (learning_starts 1,000), 200 buffered
+            {
+                "burn_in": 100,
+                "learning_starts": 1_000,
+                "buffer_size": 2_000,
+                "total_steps": 3_000,
+                "eval_every": 1_000,
+                "batch_size": 64,
+            },
+            "sequences of 101 steps .* buffer \\(buffer_size / n_envs = 200 steps\\) .*"
+            " warm-up \\(learning_starts / n_envs = 100",
+        ),
     ],
 )
 def test_bad_settings_are_refused_with_what_is_allowed(changes, message):

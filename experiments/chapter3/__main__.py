@@ -79,8 +79,8 @@ class Experiment:
             f"# {title}\n\nBudget `{b.name}`: {b.episodes:,} training episodes of 100 steps (Waterworld"
             f" {b.waterworld_episodes:,} of {b.waterworld_episode_length:,}), {b.seeds} seeds, minibatches of"
             f" {b.batch_size}, network sizes: {sizes}; evaluation over {b.seeds * b.test_episodes_per_seed:,} episodes in"
-            f" all ({b.test_episodes_per_seed:,} per seed, greedy policies). {cells.machines(self.out)}, jax {jax.__version__}. Each cell: ours mean ± std (thesis mean ±"
-            " std).\n\n"
+            f" all ({b.test_episodes_per_seed:,} per seed, greedy policies). {cells.machines(self.out)}, jax"
+            f" {jax.__version__}. Each cell: ours mean ± std (thesis mean ± std).\n\n"
         )
 
     # --- tables ------------------------------------------------------------------------------
