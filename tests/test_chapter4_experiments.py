@@ -48,7 +48,7 @@ def best(record, metric):
 def test_every_command_writes_its_results(results):
     names = {p.name for p in results.iterdir()}
     expected = {"table_4_1.md", "figures_4_4_4_5.md", "table_4_3.md", "table_4_4.md", "figures_4_6_4_7.md"}
-    expected |= {"figures_4_8_4_9.md", "figure_4_10.md", "table_4_5.md"}
+    expected |= {"figures_4_8_4_9.md", "figure_4_10.md", "table_4_5.md", "heat_kernel_weights.md"}
     expected |= {"figure_4_5.png", "figure_4_7.png", "figure_4_9.png", "figure_4_10.png"}
     assert expected <= names, expected - names
     assert all((results / name).read_bytes().startswith(PNG) for name in expected if name.endswith(".png"))
@@ -89,6 +89,8 @@ def test_the_communication_analyses_read_cdc_s_heat_kernel(results):
     assert "| Formation Control N = 4 | " in averaged
     assert "CDC (heat kernel, LSTM critic)" in (results / "figure_4_10.md").read_text()
     assert "| CDC s = 0.05 | " in (results / "table_4_5.md").read_text()
+    weights = (results / "heat_kernel_weights.md").read_text()
+    assert "| Formation Control N = 4, seed 1 | " in weights and "| N(0, 4), p_k = 1 k | " in weights
 
 
 @pytest.mark.slow  # the smoke cells of every command (about 2 minutes): make test-slow
@@ -134,6 +136,8 @@ def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
         chapter4.main("table-4-1", "smoke", algos=("qmix",), results_dir=tmp_path)
     with pytest.raises(SystemExit, match="unknown agents \\[12\\]; allowed: 3, 4, 5, 6, 7, 8, 10"):
         chapter4.main("table-4-1", "smoke", agents=(12,), results_dir=tmp_path)
+    with pytest.raises(SystemExit, match="--envs chose nothing; allowed: navigation_control, "):
+        chapter4.main("table-4-1", "smoke", envs=(), results_dir=tmp_path)
     with pytest.raises(ValueError, match="unknown budget 'huge'"):
         budgets.get("huge")
     with pytest.raises(ValueError, match="formation_control has no preset with 5 agents; table 4.1 runs 4 \\(basic\\), 10"):
@@ -176,6 +180,17 @@ def test_degrees_count_the_weights_above_uniform_at_the_first_and_last_step():
     running = np.array([[True, True, True], [True, True, False]])  # the second episode ends after step 1
     first, last = analysis.first_and_last(degree, running)
     assert first.tolist() == [[1, 2, 0], [0, 0, 0]] and last.tolist() == [[0, 0, 0], [0, 2, 2]]
+
+
+def test_weight_statistics_of_a_hand_built_graph():
+    heat = np.array([[[0.9, 0.2, 0.1], [0.2, 0.9, 0.1], [0.1, 0.1, 0.9]]])  # [G, N, N]
+    edges = np.array([[[1.0, 0.6, 0.2], [0.6, 1.0, 0.4], [0.2, 0.4, 1.0]]])
+    stats = analysis.weight_statistics(heat, edges)
+    assert stats["self"] == pytest.approx(0.9)
+    assert stats["others_share"] == pytest.approx((0.3 / 1.2 + 0.3 / 1.2 + 0.2 / 1.1) / 3)
+    assert stats["weight_variation"] == pytest.approx((1 / 3 + 1 / 3 + 0) / 3)  # rows' (0.2, 0.1), (0.2, 0.1), (0.1, 0.1)
+    assert stats["edge_variation"] == pytest.approx((0.5 + 0.2 + 1 / 3) / 3)  # (0.6, 0.2), (0.6, 0.4), (0.2, 0.4)
+    assert stats["edge_p50"] == pytest.approx(0.4) and stats["weight_p50"] == pytest.approx(0.1)
 
 
 def test_the_thesis_numbers_have_their_shapes_and_repeat_where_the_runs_are_the_same():

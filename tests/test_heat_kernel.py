@@ -198,6 +198,25 @@ def test_figure_4_2_the_heat_kernel_keeps_the_bridge_that_thresholding_loses():
         assert (bridge in by_heat) == keeps_bridge, grid_step
 
 
+def test_the_weights_ignore_the_edges_scale_and_pin_the_self_weight_on_the_fine_grid():
+    """What chapter 4's heat-kernel-weights measures: L^ = I - D^-1/2 S D^-1/2 is the same for
+    c S, so H* is too, whatever the edges' overall level; and on the fine grid an agent's own
+    weight H*_uu is taken at the first grid point, 1 - 0.05 L^_uu + O(0.05^2), in (0.95, 1),
+    wherever the self-edge is more than about a twentieth of its degree."""
+    rng = np.random.default_rng(3)
+    weights = np.stack([random_weights(rng, 4) for _ in range(16)])
+    heat = np.asarray(stable_heat_kernel(jnp.asarray(weights, jnp.float32), 0.05, 300, 0.05, "taylor"))
+    for scale in (1e-3, 0.25):
+        scaled = stable_heat_kernel(jnp.asarray(scale * weights, jnp.float32), 0.05, 300, 0.05, "taylor")
+        np.testing.assert_allclose(scaled, heat, atol=2e-5)
+    diagonal = np.diagonal(heat, axis1=-2, axis2=-1)
+    self_share = np.diagonal(weights, axis1=-2, axis2=-1) / weights.sum(-1)
+    tied = self_share > 0.06  # the others: a later critical time, a smaller self-weight
+    assert tied.sum() >= 32  # most of the 64 agents
+    np.testing.assert_allclose(diagonal[tied], 1 - 0.05 * (1 - self_share[tied]), atol=2e-3)
+    assert np.all((diagonal[tied] > 0.95) & (diagonal[tied] < 1))
+
+
 def test_an_unknown_route_is_refused():
     for call in (
         lambda: hk.stable_heat_kernel(jnp.ones((3, 3)), 0.05, 10, 0.05, "pade"),

@@ -9,7 +9,8 @@ Formation and Line Control N = 4 and 10, Dynamic Pack Control N = 4 and 8), figu
 to 8 agents), table-4-4 (degree centrality of CDC's graphs at the first and last step),
 figures-4-6-4-7 (CDC's graphs over an episode, drawn on the trajectories), figures-4-8-4-9
 (the episode-averaged graph, eigenvector centrality and heat map), figure-4-10 (CDC's
-ablations on Formation Control N = 4), table-4-5 (CDC's heat-kernel threshold s), all.
+ablations on Formation Control N = 4), table-4-5 (CDC's heat-kernel threshold s),
+heat-kernel-weights (how far CDC's message weights follow its learned edges), all.
 Every cell is one vmapped program over the budget's seeds, and the tables report the best
 model by training reward (section 4.4.1). Results go to experiments/results/chapter4/<budget>/
 beside the thesis's numbers; a cell already there is not trained again (delete its files
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import tyro
 
@@ -31,6 +33,7 @@ from experiments import cells
 from experiments.chapter4 import analysis, budgets
 from experiments.chapter4 import thesis_numbers as thesis
 from experiments.communication import play_messages
+from marljax.algorithms import heat_kernel
 from marljax.sweep import evaluate_seeds, evaluation_keys
 from marljax.train import make_trainer
 
@@ -62,6 +65,12 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
     "nearest_mlp": ("nearest neighbours, MLP critic", {"aggregation": "nearest", "cdc_critic": "mlp"}),
     "maddpg_lstm": ("MADDPG + LSTM critic", {"aggregation": "none"}),
 }
+#: heat-kernel-weights' random graphs: symmetric edge logits drawn N(mean, std), so that the
+#: edges range from nearly equal (std 0.5) to spread over most of (0, 1) (std 4), and from weak
+#: (mean -4) to strong (mean 3); each at the cell's grid and at Algorithm 2's integer times.
+RANDOM_LOGITS: tuple[tuple[float, float], ...] = ((0.0, 0.5), (0.0, 2.0), (0.0, 4.0), (-4.0, 2.0), (3.0, 2.0))
+RANDOM_GRAPHS = 2_000
+INTEGER_GRID_STEP = 1.0
 #: Table 4.5: threshold -> CDC's settings; the thesis's 0.05 is CDC's default (table 4.1's cell).
 THRESHOLDS: dict[float, dict] = {s: {} if s == thesis.DEFAULT_THRESHOLD else {"heat_threshold": s} for s in thesis.TABLE_4_5}
 
@@ -362,6 +371,58 @@ class Experiment:
         )
         self.write("figures_4_8_4_9.md", text)
 
+    # --- how the heat kernel weighs the messages ----------------------------------------------
+    def heat_kernel_weights(self) -> None:
+        """How far CDC's message weights H* (eq. 4.5-4.6) follow its edge weights S (eq. 4.2): in
+        the test episodes of table 4.1's CDC cells, and on random graphs at the cell's grid and at
+        Algorithm 2's integer times (cdc.py's docstring, "the grid")."""
+        settings = self.selected()
+        if self.without_cdc("heat-kernel-weights", settings):
+            return
+        header = (
+            "| {} | self H*_uu | others' share of m_u | S_uv, others (5%, 50%, 95%) | H*_uv, others (5%, 50%, 95%) |"
+            " variation within a row: S | H* |\n|---|---:|---:|---:|---:|---:|---:|\n"
+        )
+
+        def row(first: str, stats: dict) -> str:
+            spread = lambda name: ", ".join(f"{stats[f'{name}_p{q}']:.3f}" for q in (5, 50, 95))  # noqa: E731
+            return (
+                f"| {first} | {stats['self']:.3f} | {stats['others_share']:.3f} | {spread('edge')} | {spread('weight')} |"
+                f" {stats['edge_variation']:.2f} | {stats['weight_variation']:.2f} |\n"
+            )
+
+        text = self.heading("How CDC's heat kernel weighs the messages")
+        text += "Every step of the best model's test episodes, per seed:\n\n" + header.format("Setting, seed")
+        for setting in settings:
+            for seed, episodes in enumerate(self.cdc_episodes(setting, self.budget.test_episodes)):
+                steps = episodes["running"]
+                stats = analysis.weight_statistics(
+                    episodes["messages"]["heat_kernel"][steps], episodes["messages"]["edge_weights"][steps]
+                )
+                text += row(f"{label(setting)}, seed {seed}", stats)
+        cdc = self.budget.config(*thesis.THRESHOLD_SETTING, "cdc").cdc
+        n = thesis.THRESHOLD_SETTING[1]
+        text += (
+            f"\nRandom graphs, N = {n}, {RANDOM_GRAPHS:,} each: symmetric edge logits N(mean, std), s = sigmoid, at the"
+            f" cells' grid (p_k = {cdc.grid_step:g} k) and at Algorithm 2's integer times (p_k = k), {cdc.grid_points}"
+            f" points, threshold {cdc.heat_threshold:g}:\n\n" + header.format("logits, grid")
+        )
+        rng = np.random.default_rng(0)
+        for mean, std in RANDOM_LOGITS:
+            upper = np.triu(rng.normal(mean, std, (RANDOM_GRAPHS, n, n)))  # mirrored: s_uv = s_vu
+            edges = 1.0 / (1.0 + np.exp(-(upper + np.swapaxes(np.triu(upper, 1), -1, -2))))
+            for step in (cdc.grid_step, INTEGER_GRID_STEP):
+                weights = heat_kernel.stable_heat_kernel(
+                    jnp.asarray(edges, jnp.float32), step, cdc.grid_points, cdc.heat_threshold, cdc.heat_kernel_method
+                )
+                text += row(f"N({mean:g}, {std:g}), p_k = {step:g} k", analysis.weight_statistics(np.asarray(weights), edges))
+        text += (
+            "\nH*_uv is the weight of v's message c_uv in u's m_u (eq. 4.6), S_uv the edge the pair networks learn (eq."
+            " 4.2). The variation within a row is the coefficient of variation (std / mean) of the other agents' values"
+            " in an agent's row, averaged over rows: how selectively an agent weighs the others (0: all alike).\n"
+        )
+        self.write("heat_kernel_weights.md", text)
+
     # --- figure 4.10 and table 4.5 ------------------------------------------------------------
     def cdc_variants(self, variants: dict[Any, tuple[str, dict]], tag: Any) -> dict[Any, dict]:
         """The records of CDC's variants on table 4.5's setting (Formation Control N = 4)."""
@@ -410,6 +471,7 @@ COMMANDS = {
     "figures-4-8-4-9": Experiment.figures_4_8_4_9,
     "figure-4-10": Experiment.figure_4_10,
     "table-4-5": Experiment.table_4_5,
+    "heat-kernel-weights": Experiment.heat_kernel_weights,
 }
 
 Command = Literal[
@@ -421,6 +483,7 @@ Command = Literal[
     "figures-4-8-4-9",
     "figure-4-10",
     "table-4-5",
+    "heat-kernel-weights",
     "all",
 ]
 

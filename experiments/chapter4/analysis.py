@@ -100,6 +100,29 @@ def degrees(weights: np.ndarray, threshold: float) -> np.ndarray:
     return np.sum((weights > threshold) & off_diagonal, axis=-1)
 
 
+def weight_statistics(weights: np.ndarray, edges: np.ndarray) -> dict[str, float]:
+    """How CDC's message weights H* (eq. 4.6) follow the graph's edge weights S (eq. 4.2), over
+    graphs ``weights``, ``edges`` ``[G, N, N]``: the self-weight's mean; the other agents'
+    edges' and weights' 5th, 50th and 95th percentiles; the other agents' share of the
+    weights (sum over v != u of H*_uv over the row's sum); and, within a row, how much the
+    other agents' weights vary against how much their edges do (the coefficient of
+    variation, std / mean, averaged over rows: 0 when every other agent weighs the same)."""
+    weights, edges = np.asarray(weights, np.float64), np.asarray(edges, np.float64)
+    n = weights.shape[-1]
+    others = ~np.eye(n, dtype=bool)
+    w_others = weights[:, others].reshape(-1, n, n - 1)
+    s_others = edges[:, others].reshape(-1, n, n - 1)
+
+    def variation(x):
+        return float(np.mean(x.std(axis=-1) / np.maximum(x.mean(axis=-1), 1e-12)))
+
+    stats = {"self": float(weights[:, ~others].mean()), "others_share": float(np.mean(w_others.sum(-1) / weights.sum(-1)))}
+    for name, x in (("edge", s_others), ("weight", w_others)):
+        stats |= dict(zip((f"{name}_p5", f"{name}_p50", f"{name}_p95"), np.percentile(x, [5, 50, 95]).tolist()))
+        stats[f"{name}_variation"] = variation(x)
+    return stats
+
+
 def first_and_last(values: np.ndarray, running: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``values`` ``[E, T, ...]`` at each episode's first step and at its last step (the last
     one still running: Formation and Line end early on success)."""
