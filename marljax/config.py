@@ -104,7 +104,9 @@ class TrainConfig:
     critic_hidden: tuple[int, ...] = (1024, 512, 256)
     """Hidden layer sizes of each critic."""
     share_params: bool = False
-    """One set of actor and critic parameters for all agents (with a one-hot agent id input)."""
+    """One set of parameters for all agents (with a one-hot agent id input): actors and critics of
+    DDPG, MADDPG, MA-MADDPG and MD-MADDPG; the critics of the methods whose actors are shared by
+    design (CommNet, TarMAC, When2Com, ST-MARL, IS, CDC's MLP critic); refused for MAAC."""
 
     md_maddpg: MemorySettings = MemorySettings()
     """MD-MADDPG's own settings."""

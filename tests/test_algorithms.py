@@ -220,6 +220,7 @@ def test_maac_refuses_continuous_actions():
         ({"algo": "commnet", "comm_steps": 0}, "comm_steps must be an integer >= 1"),
         ({"algo": "maac", "attention_heads": 3}, "attention_heads \\(3\\) must divide"),
         ({"algo": "maac", "entropy_coef": -1.0}, "entropy_coef must be >= 0"),
+        ({"algo": "maac", "share_params": True}, "share_params has no effect on maac .*: leave it False"),
     ],
 )
 def test_bad_communication_settings_are_refused(change, message):

@@ -48,6 +48,11 @@ class MAACSettings:
             raise ValueError(f"attention_heads must be an integer >= 1, got {self.attention_heads!r}")
         if not self.entropy_coef >= 0:
             raise ValueError(f"entropy_coef must be >= 0, got {self.entropy_coef}")
+        if config.share_params:
+            raise ValueError(
+                "share_params has no effect on maac (one actor per agent; the attention critic is shared by design):"
+                " leave it False"
+            )
         if config.critic_hidden[-1] % self.attention_heads:
             raise ValueError(
                 f"attention_heads ({self.attention_heads}) must divide the last critic layer ({config.critic_hidden[-1]})"
