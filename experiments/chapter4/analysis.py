@@ -66,11 +66,15 @@ def learning_curves(
     rows = -(-len(panels) // columns)
     columns = min(columns, len(panels))
     figure, axes = plt.subplots(rows, columns, figsize=(5.5 * columns, 3.8 * rows), squeeze=False)
+    # One colour per algorithm in every panel, also where a panel lacks some of the lines.
+    labels = list(dict.fromkeys(label for curves in panels.values() for label in curves))
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = {label: palette[i % len(palette)] for i, label in enumerate(labels)}
     for ax, (panel, curves) in zip(axes.flat, panels.items()):
         for label, (episodes, returns) in curves.items():
             returns = np.asarray(returns, dtype=float)
-            (line,) = ax.plot(episodes, returns.mean(axis=0), label=label)
-            ax.fill_between(episodes, returns.min(axis=0), returns.max(axis=0), alpha=0.2, color=line.get_color())
+            ax.plot(episodes, returns.mean(axis=0), label=label, color=colours[label])
+            ax.fill_between(episodes, returns.min(axis=0), returns.max(axis=0), alpha=0.2, color=colours[label])
         ax.set_title(panel, fontsize=10)
         ax.set_xlabel("training episodes")
         ax.set_ylabel("reward")
