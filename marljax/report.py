@@ -17,13 +17,20 @@ import numpy as np  # noqa: E402
 
 
 def write_atomically(path: Path, data: str | bytes) -> None:
-    """`path` whole or not at all: a temporary file beside it, on disk, then renamed over it."""
+    """`path` whole or not at all: a temporary file beside it, on disk, then renamed over it,
+    and (POSIX) the folder synced so that the rename too survives a power loss."""
     temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with open(temporary, "wb") as file:
         file.write(data.encode() if isinstance(data, str) else data)
         file.flush()
         os.fsync(file.fileno())
     os.replace(temporary, path)
+    if hasattr(os, "O_DIRECTORY"):
+        folder = os.open(path.parent, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            os.fsync(folder)
+        finally:
+            os.close(folder)
 
 
 def machine() -> str:

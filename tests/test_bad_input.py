@@ -6,6 +6,7 @@ import fcntl
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -15,7 +16,7 @@ import jax.numpy as jnp
 import pytest
 
 import envs
-from marljax import cli
+from marljax import cli, report
 from marljax import run as run_module
 from marljax import train as train_module
 from marljax.run import config_from_json, config_to_json, load_config, read_history, run
@@ -170,6 +171,15 @@ def test_a_damaged_metrics_line_before_the_last_is_refused(tmp_path):
     write_log(tmp_path, '{"period": 1}\n', "garbage\n", '{"period": 3}\n')
     with pytest.raises(ValueError, match=f"{tmp_path}/metrics.jsonl, line 2: not a metrics record \\('garbage'\\)"):
         read_history(tmp_path, 3)
+
+
+def test_an_atomic_write_syncs_the_file_and_then_its_folder(tmp_path, monkeypatch):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(stat.S_ISDIR(os.fstat(fd).st_mode)) or real_fsync(fd))
+    report.write_atomically(tmp_path / "eval.json", '{"return": 1}')
+    assert (tmp_path / "eval.json").read_text() == '{"return": 1}' and [p.name for p in tmp_path.iterdir()] == ["eval.json"]
+    assert synced == [False, True]  # the temporary file's data, then the rename in the folder
 
 
 # --- 7. two runs into one folder ----------------------------------------------------------

@@ -9,6 +9,7 @@ import pytest
 from experiments import cells
 from experiments.chapter3 import __main__ as chapter3
 from experiments.chapter3 import budgets, communication
+from tests import fake_cells
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +77,20 @@ def test_the_scaling_table_has_a_row_and_a_reference_per_agent_count(tmp_path):
     assert references[2].startswith("| 3 | ") and len(references) == 3  # one row, for the one agent count run
 
 
+def test_a_run_on_a_subset_trains_it_and_keeps_the_cells_trained_before(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained={"waterworld-2-maddpg", "cn-4-maac"})
+    monkeypatch.setattr(chapter3.Experiment, "references", lambda self, rows, header: "")  # no scripted episodes
+    chapter3.main("table-3-1", "smoke", envs=("cn",), algos=("commnet",), results_dir=tmp_path)
+    chapter3.main("table-3-2", "smoke", algos=("commnet",), agents=(3,), results_dir=tmp_path)
+    assert calls == ["cn-2-commnet", "cn-3-commnet"]  # the chosen cells, and no other
+    table = (tmp_path / "smoke" / "table_3_1.md").read_text()
+    assert "| Waterworld | Reward | 7.25 ± 0.00 (" in table and "| PO CN | Reward | — (" in table  # MADDPG's column first
+    assert "| Waterworld | MADDPG | 7.25 ± 0.00 | 7.25 ± 0.00 | 7.25 |" in table  # final and best models
+    assert "| CN | CommNet | 7.25 ± 0.00 | 7.25 ± 0.00 | 7.25 |" in table
+    rows = {line.split(" | ")[0]: line for line in (tmp_path / "smoke" / "table_3_2.md").read_text().splitlines()}
+    assert "7.25" in rows["| 3"] and "7.25" in rows["| 4"] and "7.25" not in rows["| 5"]  # CommNet at 3, MAAC at 4
+
+
 def test_the_long_budget_is_the_thesis_s_episodes_with_the_reduced_networks():
     long, reduced, thesis_budget = (budgets.get(name) for name in ("long", "reduced", "thesis"))
     for env, episodes, length in (("sequential_cn", 60_000, 100), ("waterworld", 20_000, 1_000)):
@@ -91,7 +106,7 @@ def test_the_long_budget_is_the_thesis_s_episodes_with_the_reduced_networks():
 
 def test_the_final_and_best_table_says_which_records_predate_the_best_model():
     experiment = chapter3.Experiment(budgets.get("reduced"), envs=("cn",), algos=("maddpg",))
-    text = experiment.final_and_best()  # the committed record: nothing trained
+    text = experiment.final_and_best(experiment.table_3_1_cells())  # the committed records: nothing trained
     record = json.loads((chapter3.ROOT / "reduced" / "cells" / "cn-2-maddpg.json").read_text())
     final = record["metrics"]["return"]
     assert f"| CN | MADDPG | {final['mean']:.2f} ± {final['std']:.2f} | — (trained before it was kept) | — |" in text

@@ -18,6 +18,7 @@ from experiments.chapter4 import thesis_numbers as thesis
 from marljax import algorithms
 from marljax.config import derive
 from marljax.sweep import config_seeds
+from tests import fake_cells
 from tests.thesis_text import parse_cell, printed_rows, thesis_lines
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -35,7 +36,9 @@ def results(tmp_path_factory):
         patch.setattr(chapter4, "DEGREE_SETTINGS", (SETTING,))
         patch.setattr(thesis, "TABLE_4_3_TRAINED", SETTING)
         for command in chapter4.COMMANDS:
-            chapter4.main(command, "smoke", envs=(SETTING[0],), algos=("ddpg", "cdc"), agents=(3, 4), results_dir=root)
+            chapter4.main(
+                command, "smoke", envs=(SETTING[0],), algos=("ddpg", "cdc"), agents=(4,), test_agents=(3, 4), results_dir=root
+            )
     return root / "smoke"
 
 
@@ -61,7 +64,8 @@ def test_table_4_1_reports_the_best_model_beside_the_thesis(results):
     assert record["seeds"] == [1, 2001] and record["episodes_per_seed"] == budgets.get("smoke").test_episodes
     assert len(record["best"]["train_return"]) == 2 and (results / "cells" / "formation_control-4-ddpg.best.msgpack").exists()
     table = (results / "table_4_1.md").read_text()
-    assert "Budget `smoke`" in table and "## Formation Control" in table and "## Line Control" not in table
+    assert "Budget `smoke`" in table and "## Formation Control" in table
+    assert "| DDPG | — (-33.45 ± 10.58) |" in table.split("## Line Control")[1]  # every setting, untrained ones "—"
     assert f"| DDPG | {best(record, 'return')} (-39.43 ± 12.37) | {best(record, 'time_to_solve')} (50.00 ± 0.00) |" in table
     assert "| MADDPG | — (-19.86 ± 6.04) |" in table  # built, not asked for
     assert "| IS | — (-18.72 ± 3.43) |" in table
@@ -119,6 +123,16 @@ def test_only_trained_tabulates_the_cells_there_and_trains_none(tmp_path, monkey
         chapter4.main("table-4-5", "smoke", envs=(SETTING[0],), agents=(4,), results_dir=tmp_path, only_trained=True)
 
 
+def test_a_run_on_a_subset_trains_it_and_keeps_the_cells_trained_before(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained={"pack_control-4-tarmac"})
+    chapter4.main("table-4-1", "smoke", envs=(SETTING[0],), agents=(4,), algos=("ddpg",), results_dir=tmp_path)
+    assert calls == ["formation_control-4-ddpg"]  # the chosen cell, and no other
+    table = (tmp_path / "smoke" / "table_4_1.md").read_text()
+    pack = table.split("## Dynamic Pack Control")[1].split("##")[0]
+    assert "| TarMAC | 7.25 ± 0.00 (" in pack and "| DDPG | — (" in pack
+    assert "| Dynamic Pack Control N = 4 | TarMAC | 7.25 ± 0.00 | 7.25 ± 0.00 | 7.25 |" in table
+
+
 def test_cdc_s_commands_without_cdc_are_skipped(tmp_path, capsys):
     for command in ("table-4-4", "figures-4-6-4-7", "figures-4-8-4-9", "figure-4-10", "table-4-5"):
         chapter4.main(command, "smoke", algos=("ddpg",), results_dir=tmp_path)
@@ -134,8 +148,10 @@ def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
     assert allowed == "ddpg, maddpg, commnet, maac, st_marl, when2com, tarmac, intention_sharing, cdc"
     with pytest.raises(SystemExit, match=f"unknown algos \\['qmix'\\]; allowed: {allowed}"):
         chapter4.main("table-4-1", "smoke", algos=("qmix",), results_dir=tmp_path)
-    with pytest.raises(SystemExit, match="unknown agents \\[12\\]; allowed: 3, 4, 5, 6, 7, 8, 10"):
-        chapter4.main("table-4-1", "smoke", agents=(12,), results_dir=tmp_path)
+    with pytest.raises(SystemExit, match="unknown agents \\[5\\]; allowed: 3, 4, 8, 10"):  # table 4.1's team sizes
+        chapter4.main("table-4-1", "smoke", agents=(5,), results_dir=tmp_path)
+    with pytest.raises(SystemExit, match="unknown test_agents \\[12\\]; allowed: 3, 4, 5, 6, 7, 8"):
+        chapter4.main("table-4-3", "smoke", test_agents=(12,), results_dir=tmp_path)
     with pytest.raises(SystemExit, match="--envs chose nothing; allowed: navigation_control, "):
         chapter4.main("table-4-1", "smoke", envs=(), results_dir=tmp_path)
     with pytest.raises(ValueError, match="unknown budget 'huge'"):

@@ -16,6 +16,7 @@ from experiments.chapter5 import thesis_numbers as thesis
 from marljax import algorithms
 from marljax.config import derive
 from marljax.sweep import config_seeds
+from tests import fake_cells
 from tests.thesis_text import parse_cell, printed_rows, thesis_lines
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -147,6 +148,16 @@ def test_only_trained_tabulates_the_cells_there_and_trains_none(tmp_path, monkey
     assert "| MAAC | — (-87.65 ± 72.73) | — (2.90 ± 0.33) | — (-100.86 ± 80.63) | — (1.88 ± 0.33) |" in table
     out = capsys.readouterr().out
     assert "figure-5-2: no cell trained; skipped" in out and "statistics: no cell trained; skipped" in out
+
+
+def test_a_run_on_a_subset_trains_it_and_keeps_the_cells_trained_before(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained={"drones_extreme-4-when2com"})
+    chapter5.main("table-5-4", "smoke", conditions=("drones_normal",), algos=("ddpg",), results_dir=tmp_path)
+    assert calls == ["drones_normal-4-ddpg"]  # the chosen cell, and no other
+    table = (tmp_path / "smoke" / "table_5_4.md").read_text()
+    assert "| When2Com | — (-112.68 ± 82.88) | — (1.51 ± 0.51) | " in table  # every condition, untrained ones "—"
+    assert "| DDPG | 7.25 ± 0.00 (" in table and table.count("7.25 ± 0.00 (") == 4  # each cell's reward and targets
+    assert "| Extreme conditions | When2Com | 7.25 ± 0.00 | 7.25 ± 0.00 | 1 |" in table
 
 
 # --- every command at the smoke budget (make test-slow) -------------------------------------------

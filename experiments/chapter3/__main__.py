@@ -12,12 +12,15 @@ against memory size), memory-probe (whether the memory carries information: the 
 swapped between episodes or reset each step, and a decoder of the partner's position),
 all. Every run is vmapped over the budget's seeds. Results go to
 experiments/results/chapter3/<budget>/ next to the thesis's numbers; a cell already there
-is not trained again (delete its files to redo it).
+is not trained again (delete its files to redo it). --envs, --algos and --agents choose the
+cells to train; tables 3.1-3.5 show those and every cell trained before, so that a run on a
+subset adds to the results without dropping the rest.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -49,6 +52,29 @@ def ours(record: dict, env: str) -> dict:
     return {metric: summary[name] for metric, name in thesis.ENV_METRIC_NAMES[env].items() if name in summary}
 
 
+def by_metric(records: dict[str, dict], env: str) -> dict[str, dict]:
+    """metric -> column -> (mean, std) of one row's records, as `analysis.markdown_table` reads them."""
+    results: dict[str, dict] = {}
+    for column, record in records.items():
+        for metric, cell in ours(record, env).items():
+            results.setdefault(metric, {})[column] = cell
+    return results
+
+
+def labels(shown: dict[str, dict]) -> dict[str, str]:
+    """The rows' labels of a table whose rows are environments, in its order."""
+    return {env: thesis.ENV_LABELS[env] for env in shown}
+
+
+def table_cells(rows: tuple, columns: tuple, chosen: Callable, cell: Callable) -> dict:
+    """row -> column -> record of a table's cells: the chosen ones (`chosen(row, column)`,
+    trained first) and every one trained before (`cell(row, column, train)` reads or trains
+    it), so that a run on a subset adds to the results rather than replacing them. Every row
+    is there, without the cells not trained."""
+    records = {row: {column: cell(row, column, chosen(row, column)) for column in columns} for row in rows}
+    return {row: {c: r for c, r in found.items() if r is not None} for row, found in records.items()}
+
+
 @dataclasses.dataclass
 class Experiment:
     budget: budgets.Budget
@@ -61,13 +87,20 @@ class Experiment:
     def out(self) -> Path:
         return self.root / self.budget.name
 
-    @property
-    def env_labels(self) -> dict[str, str]:
-        return {env: thesis.ENV_LABELS[env] for env in self.envs}
-
-    def cell(self, env: str, algo: str, n_agents: int = 2, tag: str = "", **changes) -> dict:
+    def cell(self, env: str, algo: str, n_agents: int = 2, tag: str = "", train: bool = True, **changes) -> dict | None:
+        """The cell's record, trained first unless it is there (without `train`: None then)."""
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
-        return cells.run_cell(self.out, name, self.budget.config(env, algo, n_agents, **changes))
+        return cells.run_cell(self.out, name, self.budget.config(env, algo, n_agents, **changes), train=train)
+
+    def table_3_1_cells(self) -> dict[str, dict[str, dict]]:
+        """env -> algorithm -> record of table 3.1 (two agents; MAAC on Waterworld is NA)."""
+        algos = {env: [a for a in thesis.ALGORITHMS if thesis.TABLE_3_1[env]["return"][a] is not None] for env in ENVS}
+        return table_cells(
+            ENVS,
+            thesis.ALGORITHMS,
+            lambda env, algo: env in self.envs and algo in self.algos and algo in algos[env],
+            lambda env, algo, train: self.cell(env, algo, train=train) if algo in algos[env] else None,
+        )
 
     def write(self, name: str, text: str) -> None:
         cells.write_result(self.out, name, text)
@@ -85,31 +118,24 @@ class Experiment:
 
     # --- tables ------------------------------------------------------------------------------
     def table_3_1(self) -> None:
-        results = {}
-        for env in self.envs:
-            for algo in self.algos:
-                if thesis.TABLE_3_1[env]["return"][algo] is None:  # MAAC on Waterworld: NA
-                    continue
-                results.setdefault(env, {})
-                for metric, cell in ours(self.cell(env, algo), env).items():
-                    results[env].setdefault(metric, {})[algo] = cell
+        shown = self.table_3_1_cells()
+        results = {env: by_metric(records, env) for env, records in shown.items()}
         table = analysis.markdown_table(
-            results, thesis.TABLE_3_1, self.algos, None, self.env_labels, thesis.METRIC_LABELS, thesis.ALGORITHM_LABELS
+            results, thesis.TABLE_3_1, thesis.ALGORITHMS, None, labels(shown), thesis.METRIC_LABELS, thesis.ALGORITHM_LABELS
         )
         text = self.heading("Table 3.1: five algorithms on six environments, two agents") + table
-        references = self.references({thesis.ENV_LABELS[env]: (env, 2) for env in self.envs}, "Environment")
-        self.write("table_3_1.md", text + "\n" + references + "\n" + self.final_and_best())
+        references = self.references({thesis.ENV_LABELS[env]: (env, 2) for env, row in shown.items() if row}, "Environment")
+        self.write("table_3_1.md", text + "\n" + references + "\n" + self.final_and_best(shown))
 
-    def final_and_best(self) -> str:
+    def final_and_best(self, shown: dict[str, dict[str, dict]]) -> str:
         """Table 3.1's reward of the final model (chapter 3's protocol) beside the best model's
         by training reward (chapter 4's, section 4.4.1), over the same test episodes."""
         lines = [
             "| Environment | Algorithm | final model | best model | training reward of the best |",
             "|---|---|---:|---:|---:|",
         ]
-        for env in self.envs:
-            for algo in (a for a in self.algos if thesis.TABLE_3_1[env]["return"][a] is not None):
-                record = self.cell(env, algo)
+        for env, records in shown.items():
+            for algo, record in records.items():
                 final = analysis.format_cell(cells.cell_summary(record)["return"])
                 if "best" in record:
                     best = analysis.format_cell(cells.cell_summary(record, "best")["return"])
@@ -140,23 +166,25 @@ class Experiment:
         return intro + "\n\n" + "\n".join(lines) + "\n"
 
     def scaling(self, number: str, env: str, published: dict) -> None:
-        results = {}
-        for n in self.agents:
-            for algo in self.algos:
-                for metric, cell in ours(self.cell(env, algo, n), env).items():
-                    results.setdefault(n, {}).setdefault(metric, {})[algo] = cell
+        shown = table_cells(
+            thesis.N_AGENTS,
+            thesis.ALGORITHMS,
+            lambda n, algo: n in self.agents and algo in self.algos,
+            lambda n, algo, train: self.cell(env, algo, n, train=train),
+        )
+        results = {n: by_metric(records, env) for n, records in shown.items()}
         table = analysis.markdown_table(
             results,
             published,
-            self.algos,
+            thesis.ALGORITHMS,
             thesis.SCALING_METRICS,
-            {n: str(n) for n in thesis.N_AGENTS},
+            {n: str(n) for n in shown},
             thesis.METRIC_LABELS,
             thesis.ALGORITHM_LABELS,
             row_header="# agents",
         )
         title = f"Table 3.{number}: {thesis.ENV_LABELS[env]} with 3 to 6 agents"
-        references = self.references({str(n): (env, n) for n in self.agents}, "# agents")
+        references = self.references({str(n): (env, n) for n, row in shown.items() if row}, "# agents")
         self.write(f"table_3_{number}.md", self.heading(title) + table + "\n" + references)
 
     def table_3_2(self) -> None:
@@ -166,32 +194,37 @@ class Experiment:
         self.scaling("3", "po_cn", thesis.TABLE_3_3)
 
     def table_3_4(self) -> None:
-        results = {}
-        for env in self.envs:
-            variants = {"md_maddpg": self.cell(env, "md_maddpg")}
-            variants.update({tag: self.cell(env, "md_maddpg", tag=tag, **change) for tag, change in ABLATIONS.items()})
-            for variant, record in variants.items():
-                for metric, cell in ours(record, env).items():
-                    results.setdefault(env, {}).setdefault(metric, {})[variant] = cell
+        changes = {"md_maddpg": {}} | ABLATIONS  # variant -> MD-MADDPG's settings
+        shown = table_cells(
+            ENVS,
+            thesis.VARIANTS,
+            lambda env, variant: env in self.envs,
+            lambda env, variant, train: self.cell(
+                env, "md_maddpg", tag="" if variant == "md_maddpg" else variant, train=train, **changes[variant]
+            ),
+        )
+        results = {env: by_metric(records, env) for env, records in shown.items()}
         table = analysis.markdown_table(
-            results, thesis.TABLE_3_4, thesis.VARIANTS, None, self.env_labels, thesis.METRIC_LABELS, thesis.VARIANT_LABELS
+            results, thesis.TABLE_3_4, thesis.VARIANTS, None, labels(shown), thesis.METRIC_LABELS, thesis.VARIANT_LABELS
         )
         self.write("table_3_4.md", self.heading("Table 3.4: MD-MADDPG without context, read or write") + table)
 
     def table_3_5(self) -> None:
         corrupted, clean = {}, {}
-        for env in self.envs:
-            record = self.cell(env, "md_maddpg")
+        shown = table_cells(
+            ENVS, ("md_maddpg",), lambda env, _: env in self.envs, lambda env, _, train: self.cell(env, "md_maddpg", train=train)
+        )
+        for env, record in ((env, row["md_maddpg"]) for env, row in shown.items() if row):
             config, actors = cells.load_actors(self.out, record)
             per_episode = cells.evaluate(config, actors, CORRUPTION_STD)
             summary = cells.cell_summary({"metrics": report.summarise(make_trainer(config).env, per_episode)})
             corrupted[env] = {m: summary[name] for m, name in thesis.ENV_METRIC_NAMES[env].items() if name in summary}
             clean[env] = ours(record, env)
-        labels = self.env_labels
-        columns = {None: "MD-MADDPG, noise"}
-        table = analysis.markdown_table(corrupted, thesis.TABLE_3_5, None, None, labels, thesis.METRIC_LABELS, columns)
-        columns = {None: "MD-MADDPG, no noise"}
-        clean_table = analysis.markdown_table(clean, thesis.TABLE_3_5, None, None, labels, thesis.METRIC_LABELS, columns)
+        rows = labels(shown)
+        column = {None: "MD-MADDPG, noise"}
+        table = analysis.markdown_table(corrupted, thesis.TABLE_3_5, None, None, rows, thesis.METRIC_LABELS, column)
+        column = {None: "MD-MADDPG, no noise"}
+        clean_table = analysis.markdown_table(clean, thesis.TABLE_3_5, None, None, rows, thesis.METRIC_LABELS, column)
         note = (
             f"Gaussian noise of standard deviation {CORRUPTION_STD} added to the memory before every agent's access, at"
             " evaluation only, on the MD-MADDPG policies of table 3.1.\n\n"
@@ -358,8 +391,9 @@ def main(
     agents: tuple[int, ...] = thesis.N_AGENTS,
     results_dir: Path = ROOT,
 ) -> None:
-    """Runs one chapter 3 experiment (or all) at a budget, on a subset of the environments,
-    algorithms and (tables 3.2, 3.3) numbers of agents if asked."""
+    """Runs one chapter 3 experiment (or all) at a budget, training the cells of the chosen
+    environments, algorithms and (tables 3.2, 3.3) numbers of agents; tables 3.1-3.5 also
+    show every cell trained before."""
     cells.refuse_unknown({"envs": (envs, ENVS), "algos": (algos, thesis.ALGORITHMS), "agents": (agents, thesis.N_AGENTS)})
     experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents)
     cells.run_commands(COMMANDS, command, experiment)

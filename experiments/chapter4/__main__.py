@@ -14,7 +14,9 @@ heat-kernel-weights (how far CDC's message weights follow its learned edges), al
 Every cell is one vmapped program over the budget's seeds, and the tables report the best
 model by training reward (section 4.4.1). Results go to experiments/results/chapter4/<budget>/
 beside the thesis's numbers; a cell already there is not trained again (delete its files
-to redo it).
+to redo it). --envs, --agents and --algos choose the cells to train: the tables and figures
+of table 4.1 and of CDC's analyses show those and every cell trained before, so that a run
+on a subset adds to the results without dropping the rest.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapte
 ALGORITHMS: tuple[str, ...] = thesis.THESIS_ALGORITHMS
 ENVS: tuple[str, ...] = tuple(thesis.ENV_LABELS)
 TEST_AGENTS: tuple[int, ...] = tuple(thesis.TABLE_4_3)  # table 4.3's 3 to 8
-AGENTS: tuple[int, ...] = tuple(sorted({n for _, n in thesis.SETTINGS} | set(TEST_AGENTS)))
+AGENTS: tuple[int, ...] = tuple(sorted({n for _, n in thesis.SETTINGS}))  # table 4.1's team sizes
 FIGURES: dict[str, tuple[tuple[str, int], ...]] = {  # the settings of each figure's panels, in its order
     "4_4": (("navigation_control", 3), ("navigation_control", 10), ("line_control", 4), ("line_control", 10)),
     "4_5": (("formation_control", 4), ("formation_control", 10), ("pack_control", 4), ("pack_control", 8)),
@@ -105,6 +107,7 @@ class Experiment:
     envs: tuple[str, ...] = ENVS
     algos: tuple[str, ...] = ALGORITHMS
     agents: tuple[int, ...] = AGENTS
+    test_agents: tuple[int, ...] = TEST_AGENTS
     only_trained: bool = False  # tables and figures of the cells there, training none
 
     @property
@@ -114,20 +117,37 @@ class Experiment:
     def selected(self, settings: tuple[tuple[str, int], ...] = thesis.SETTINGS) -> list[tuple[str, int]]:
         return [(env, n) for env, n in settings if env in self.envs and n in self.agents]
 
+    def chosen(self, setting: tuple[str, int], algo: str) -> bool:
+        """Whether --envs, --agents and --algos choose `algo` on `setting`."""
+        return setting in self.selected((setting,)) and algo in self.algos
+
     def cell(self, setting: tuple[str, int], algo: str, tag: str = "", optional: bool = False, **changes) -> dict | None:
-        """The record of `algo` on `setting`, trained unless it is there. With `only_trained`
-        a missing cell is None where the command leaves it out (`optional`: table 4.1 and its
-        learning curves), and refused where the command needs it."""
+        """The record of `algo` on `setting`, trained unless it is there. A command that shows
+        every trained cell (`optional`: table 4.1 and its learning curves) trains the chosen
+        ones only and gets None for a missing cell it does not train; a command that needs the
+        cell trains it, or with `only_trained` refuses."""
         env, n_agents = setting
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
         config = self.budget.config(env, n_agents, algo, **changes)
-        record = cells.run_cell(self.out, name, config, same_config=True, train=not self.only_trained)
+        train = not self.only_trained and (self.chosen(setting, algo) or not optional)
+        record = cells.run_cell(self.out, name, config, same_config=True, train=train)
         if record is None and not optional:
             raise SystemExit(
                 f"error: {name} is not trained in {self.out}; --only-trained leaves missing cells out of table-4-1 and"
                 " figures-4-4-4-5 only: the other commands need theirs"
             )
         return record
+
+    def shown(self, settings: tuple[tuple[str, int], ...] = thesis.SETTINGS) -> dict[tuple[str, int], dict[str, dict]]:
+        """setting -> algorithm -> record, for table 4.1 and its learning curves: the chosen
+        cells (trained first, unless `only_trained`) and every cell trained before, so that a
+        run on a subset adds to the results rather than replacing them."""
+        records = {setting: {algo: self.cell(setting, algo, optional=True) for algo in ALGORITHMS} for setting in settings}
+        return {setting: {a: r for a, r in row.items() if r is not None} for setting, row in records.items()}
+
+    def cdc_settings(self, settings: tuple[tuple[str, int], ...] = thesis.SETTINGS) -> list[tuple[str, int]]:
+        """The settings of a CDC analysis: the chosen ones and those whose CDC cell is trained."""
+        return [s for s in settings if self.selected((s,)) or self.cell(s, "cdc", optional=True) is not None]
 
     def write(self, name: str, text: str) -> None:
         cells.write_result(self.out, name, text)
@@ -161,24 +181,21 @@ class Experiment:
 
     # --- table 4.1 and figures 4.4, 4.5 -----------------------------------------------------------
     def table_4_1(self) -> None:
-        settings = self.selected()
-        if not settings:
+        if not self.selected():
             return self.skipped("table-4-1", "no setting selected")
+        shown = self.shown()
         text = self.heading("Table 4.1: the algorithms on the eight settings")
-        for env in (e for e in ENVS if any(s[0] == e for s in settings)):
+        for env in (e for e in ENVS if any(s[0] == e for s in shown)):
             mine: dict[str, dict] = {}
             theirs: dict[str, dict] = {}
             columns = []
-            for setting in (s for s in settings if s[0] == env):
+            for setting in (s for s in shown if s[0] == env):
                 columns += [((setting, m), f"N = {setting[1]}: {thesis.METRIC_LABELS[m]}") for m in thesis.ENV_METRICS[env]]
                 for algo in ALGORITHMS:
                     theirs.setdefault(algo, {}).update({(setting, m): c for m, c in thesis.TABLE_4_1[setting][algo].items()})
-                    if algo not in self.algos:
-                        continue  # not asked for: "—"
-                    record = self.cell(setting, algo, optional=True)
-                    if record is None:
-                        continue  # not trained, with --only-trained: "—"
-                    mine.setdefault(algo, {}).update({(setting, m): c for m, c in ours(record, thesis.ENV_METRICS[env]).items()})
+                    if algo in shown[setting]:  # else not trained: "—"
+                        summary = ours(shown[setting][algo], thesis.ENV_METRICS[env])
+                        mine.setdefault(algo, {}).update({(setting, m): c for m, c in summary.items()})
             text += f"## {thesis.ENV_LABELS[env]}\n\n"
             text += analysis.comparison_table(columns, ALGORITHMS, mine, theirs, thesis.ALGORITHM_LABELS, "Algorithm")
             if env == "navigation_control":
@@ -188,17 +205,14 @@ class Experiment:
                     " # collisions twice ours (a colliding pair counted once per agent).\n"
                 )
             text += "\n"
-        text += self.final_models(settings)
+        text += self.final_models(shown)
         self.write("table_4_1.md", text)
 
-    def final_models(self, settings: list[tuple[str, int]]) -> str:
+    def final_models(self, shown: dict[tuple[str, int], dict[str, dict]]) -> str:
         """The final models' reward beside the best ones' (chapter 3's protocol against chapter 4's)."""
         lines = ["| Setting | Algorithm | best model | final model | training reward of the best |", "|---|---|---:|---:|---:|"]
-        for setting in settings:
-            for algo in (a for a in ALGORITHMS if a in self.algos):
-                record = self.cell(setting, algo, optional=True)
-                if record is None:
-                    continue
+        for setting, records in shown.items():
+            for algo, record in records.items():
                 best = analysis.format_cell(cells.cell_summary(record, "best")["return"])
                 final = analysis.format_cell(cells.cell_summary(record)["return"])
                 train = [r for r in record["best"]["train_return"] if r is not None]
@@ -214,15 +228,11 @@ class Experiment:
     def figures_4_4_4_5(self) -> None:
         text = self.heading("Figures 4.4 and 4.5: learning curves")
         for figure, settings in FIGURES.items():
-            panels = {}
-            for setting in self.selected(settings):
-                curves = {}
-                for algo in (a for a in ALGORITHMS if a in self.algos):
-                    record = self.cell(setting, algo, optional=True)
-                    if record is not None:
-                        curves[thesis.ALGORITHM_LABELS[algo]] = curve(record)
-                if curves:
-                    panels[label(setting)] = curves
+            panels = {
+                label(setting): {thesis.ALGORITHM_LABELS[algo]: curve(record) for algo, record in records.items()}
+                for setting, records in self.shown(settings).items()
+                if records
+            }
             if panels:
                 path = self.out / f"figure_{figure}.png"
                 analysis.learning_curves(path, panels, f"Figure {figure.replace('_', '.')} ({self.budget.name})")
@@ -237,7 +247,7 @@ class Experiment:
     # --- table 4.3 -------------------------------------------------------------------------------
     def table_4_3(self) -> None:
         trained = thesis.TABLE_4_3_TRAINED
-        tested = [n for n in TEST_AGENTS if n in self.agents]
+        tested = [n for n in TEST_AGENTS if n in self.test_agents]
         if trained[0] not in self.envs or not tested:
             return self.skipped("table-4-3", f"needs {trained[0]} and a tested N in {TEST_AGENTS}")
         mine: dict[int, dict[str, Any]] = {n: {} for n in tested}
@@ -286,7 +296,7 @@ class Experiment:
         ]
 
     def table_4_4(self) -> None:
-        settings = self.selected(DEGREE_SETTINGS)
+        settings = self.cdc_settings(DEGREE_SETTINGS)
         if self.without_cdc("table-4-4", settings):
             return
         mine: dict[tuple[str, int], dict[str, Any]] = {}
@@ -316,7 +326,7 @@ class Experiment:
     def graph_rows(self, settings: tuple[tuple[str, int], ...]) -> dict[str, dict]:
         """One test episode of the first seed's best CDC model per setting: positions, weights."""
         rows = {}
-        for setting in self.selected(settings):
+        for setting in self.cdc_settings(settings):
             episode = self.cdc_episodes(setting, 1, seeds=1)[0]
             length = int(episode["running"][0].sum())
             # The positions the agents observed at each step: the reset's, then each step's result.
@@ -376,7 +386,7 @@ class Experiment:
         """How far CDC's message weights H* (eq. 4.5-4.6) follow its edge weights S (eq. 4.2): in
         the test episodes of table 4.1's CDC cells, and on random graphs at the cell's grid and at
         Algorithm 2's integer times (cdc.py's docstring, "the grid")."""
-        settings = self.selected()
+        settings = self.cdc_settings()
         if self.without_cdc("heat-kernel-weights", settings):
             return
         header = (
@@ -494,15 +504,25 @@ def main(
     envs: tuple[str, ...] = ENVS,
     algos: tuple[str, ...] = ALGORITHMS,
     agents: tuple[int, ...] = AGENTS,
+    test_agents: tuple[int, ...] = TEST_AGENTS,
     results_dir: Path = ROOT,
     only_trained: bool = False,
 ) -> None:
-    """Runs one chapter 4 experiment (or all) at a budget, on a subset of the environments,
-    algorithms and numbers of agents (table 4.1's settings; table 4.3's tested teams) if asked.
-    With --only-trained, table 4.1 and its learning curves show the cells already trained
-    and train none (the others "—")."""
-    cells.refuse_unknown({"envs": (envs, ENVS), "algos": (algos, ALGORITHMS), "agents": (agents, AGENTS)})
-    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, only_trained)
+    """Runs one chapter 4 experiment (or all) at a budget, training the cells of the chosen
+    environments, algorithms and numbers of agents (table 4.1's settings by team size);
+    table 4.1, its learning curves and CDC's analyses also show every cell trained before.
+    --test-agents: the teams table 4.3 tests Pack Control's N = 4 actors with. With
+    --only-trained, table 4.1 and its learning curves show the cells already trained and
+    train none (the others "—")."""
+    cells.refuse_unknown(
+        {
+            "envs": (envs, ENVS),
+            "algos": (algos, ALGORITHMS),
+            "agents": (agents, AGENTS),
+            "test_agents": (test_agents, TEST_AGENTS),
+        }
+    )
+    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, test_agents, only_trained)
     cells.run_commands(COMMANDS, command, experiment)
 
 

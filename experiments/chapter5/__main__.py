@@ -53,15 +53,18 @@ class Experiment:
         return self.root / self.budget.name
 
     def cell(self, condition: str, algo: str) -> dict | None:
-        """The record of `algo` on `condition` with the thesis's 4 drones, trained unless it is
-        there (with `only_trained`: None when it is not)."""
+        """The record of `algo` on `condition` with the thesis's 4 drones: trained first when
+        --conditions and --algos choose it (unless `only_trained`), None when it is not there."""
         config = self.budget.config(condition, budgets.N_DRONES, algo)
         name = f"{condition}-{budgets.N_DRONES}-{algo}"
-        return cells.run_cell(self.out, name, config, same_config=True, train=not self.only_trained)
+        train = not self.only_trained and condition in self.conditions and algo in self.algos
+        return cells.run_cell(self.out, name, config, same_config=True, train=train)
 
     def records(self) -> dict[str, dict[str, dict]]:
-        """condition -> algorithm -> record, of the selected cells (trained ones only, with `only_trained`)."""
-        found = {c: {a: self.cell(c, a) for a in ALGORITHMS if a in self.algos} for c in self.conditions}
+        """condition -> algorithm -> record of the cells every command shows: the chosen ones
+        and every cell trained before, so that a run on a subset adds to the results rather
+        than replacing them. Every condition is there, without cells where none is trained."""
+        found = {c: {a: self.cell(c, a) for a in ALGORITHMS} for c in CONDITIONS}
         return {c: {a: r for a, r in row.items() if r is not None} for c, row in found.items()}
 
     def write(self, name: str, text: str) -> None:
@@ -136,8 +139,8 @@ class Experiment:
         return {p: float(envs.evaluate(env, key, p, REFERENCE_EPISODES)["return"].mean()) for p in ("random", "scripted")}
 
     def statistics(self) -> None:
-        records = self.records()
-        if not any(records.values()):
+        records = {c: row for c, row in self.records().items() if row}  # the conditions with cells
+        if not records:
             return print("statistics: no cell trained; skipped")
         boot = {"reps": BOOTSTRAP_REPS}
         refs = {c: self.references(c) for c in records}
@@ -175,8 +178,8 @@ class Experiment:
                 )
             panels[thesis.CONDITION_LABELS[c]] = panel
 
-        # Over the conditions: the algorithms trained on every selected one.
-        complete = [a for a in ALGORITHMS if a in self.algos and all(a in row for row in records.values())]
+        # Over the conditions: the algorithms trained on every one shown.
+        complete = [a for a in ALGORITHMS if all(a in row for row in records.values())]
         normalised = {
             a: np.stack(
                 [
@@ -276,8 +279,9 @@ def main(
     results_dir: Path = ROOT,
     only_trained: bool = False,
 ) -> None:
-    """Runs one chapter 5 command (or all) at a budget, on a subset of the conditions and
-    algorithms if asked; with --only-trained, from the cells already trained."""
+    """Runs one chapter 5 command (or all) at a budget, training the cells of the chosen
+    conditions and algorithms; every command shows those and every cell trained before.
+    With --only-trained, from the cells already trained."""
     cells.refuse_unknown({"conditions": (conditions, CONDITIONS), "algos": (algos, ALGORITHMS)})
     experiment = Experiment(budgets.get(budget), results_dir, conditions, algos, only_trained)
     cells.run_commands(COMMANDS, command, experiment)
