@@ -119,8 +119,19 @@ def test_only_trained_tabulates_the_cells_there_and_trains_none(tmp_path, monkey
     chapter4.main("table-4-1", "smoke", envs=(SETTING[0],), agents=(4,), results_dir=tmp_path, only_trained=True)
     table = (tmp_path / "smoke" / "table_4_1.md").read_text()
     assert "| MADDPG | — (-19.86 ± 6.04) |" in table  # no cell: ours "—", the thesis's beside it
-    with pytest.raises(SystemExit, match="formation_control-4-cdc-s_0.01 is not trained in .*the other commands need theirs"):
-        chapter4.main("table-4-5", "smoke", envs=(SETTING[0],), agents=(4,), results_dir=tmp_path, only_trained=True)
+    chapter4.main("table-4-5", "smoke", envs=(SETTING[0],), agents=(4,), results_dir=tmp_path, only_trained=True)
+    assert "| CDC s = 0.01 | — (-4.48 ± 1.62) |" in (tmp_path / "smoke" / "table_4_5.md").read_text()
+    with pytest.raises(SystemExit, match="formation_control-4-cdc is not trained in .*the other commands need theirs"):
+        chapter4.main("figures-4-6-4-7", "smoke", envs=(SETTING[0],), agents=(4,), results_dir=tmp_path, only_trained=True)
+
+
+def test_figure_4_10_with_only_trained_shows_the_variants_trained(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained={"formation_control-4-cdc", "formation_control-4-cdc-softmax"})
+    (tmp_path / "smoke").mkdir()  # where the cells would be
+    chapter4.main("figure-4-10", "smoke", results_dir=tmp_path, only_trained=True)
+    text = (tmp_path / "smoke" / "figure_4_10.md").read_text()
+    assert calls == [] and (tmp_path / "smoke" / "figure_4_10.png").read_bytes().startswith(PNG)
+    assert "| CDC, softmax attention | 7.25 ± 0.00 |" in text and "| MADDPG + LSTM critic | — |" in text
 
 
 def test_a_run_on_a_subset_trains_it_and_keeps_the_cells_trained_before(tmp_path, monkeypatch):

@@ -133,8 +133,8 @@ class Experiment:
         record = cells.run_cell(self.out, name, config, same_config=True, train=train)
         if record is None and not optional:
             raise SystemExit(
-                f"error: {name} is not trained in {self.out}; --only-trained leaves missing cells out of table-4-1 and"
-                " figures-4-4-4-5 only: the other commands need theirs"
+                f"error: {name} is not trained in {self.out}; --only-trained leaves missing cells out of table-4-1,"
+                " figures-4-4-4-5, figure-4-10 and table-4-5 only: the other commands need theirs"
             )
         return record
 
@@ -435,13 +435,20 @@ class Experiment:
 
     # --- figure 4.10 and table 4.5 ------------------------------------------------------------
     def cdc_variants(self, variants: dict[Any, tuple[str, dict]], tag: Any) -> dict[Any, dict]:
-        """The records of CDC's variants on table 4.5's setting (Formation Control N = 4)."""
-        return {key: self.cell(thesis.THRESHOLD_SETTING, "cdc", tag(key), **changes) for key, (_, changes) in variants.items()}
+        """The records of CDC's variants on table 4.5's setting (Formation Control N = 4), each
+        trained first; with `only_trained`, those trained (the others left out)."""
+        found = {
+            key: self.cell(thesis.THRESHOLD_SETTING, "cdc", tag(key), optional=self.only_trained, **changes)
+            for key, (_, changes) in variants.items()
+        }
+        return {key: record for key, record in found.items() if record is not None}
 
     def figure_4_10(self) -> None:
         if self.without_cdc("figure-4-10", self.selected((thesis.THRESHOLD_SETTING,))):
             return
         records = self.cdc_variants(ABLATIONS, lambda key: key)
+        if not records:
+            return self.skipped("figure-4-10", "no variant trained")
         text = self.heading(f"Figure 4.10: CDC's variants on {label(thesis.THRESHOLD_SETTING)}")
         panels = {label(thesis.THRESHOLD_SETTING): {ABLATIONS[key][0]: curve(r) for key, r in records.items()}}
         analysis.learning_curves(self.out / "figure_4_10.png", panels, f"Figure 4.10 ({self.budget.name})", columns=1)
@@ -449,7 +456,8 @@ class Experiment:
         columns = [(m, thesis.METRIC_LABELS[m]) for m in metrics]
         mine = {ABLATIONS[key][0]: ours(r, metrics) for key, r in records.items()}
         text += "`figure_4_10.png`: learning curves as figures 4.4, 4.5. The best models' test episodes:\n\n"
-        text += analysis.comparison_table(columns, list(mine), mine, {}, {}, "Variant")
+        variants = [name for name, _ in ABLATIONS.values()]  # every one: "—" where not trained (--only-trained)
+        text += analysis.comparison_table(columns, variants, mine, {}, {}, "Variant")
         self.write("figure_4_10.md", text)
 
     def table_4_5(self) -> None:
@@ -512,8 +520,8 @@ def main(
     environments, algorithms and numbers of agents (table 4.1's settings by team size);
     table 4.1, its learning curves and CDC's analyses also show every cell trained before.
     --test-agents: the teams table 4.3 tests Pack Control's N = 4 actors with. With
-    --only-trained, table 4.1 and its learning curves show the cells already trained and
-    train none (the others "—")."""
+    --only-trained, table 4.1, its learning curves, figure 4.10 and table 4.5 show the cells
+    already trained and train none (the others "—")."""
     cells.refuse_unknown(
         {
             "envs": (envs, ENVS),
