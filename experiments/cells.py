@@ -9,7 +9,10 @@ learning curves, the wall time), `<name>.actor.msgpack` (the final actors of eve
 exploration episodes had the highest mean return, `TrainState.best_actor`; thesis section
 4.4.1). Chapter 3's tables read the final model, chapter 4's the best. Each file is written
 to a temporary one and renamed, the record last, and a cell whose record exists is not run
-again: an interrupted experiment loses at most the cell it was running. Records written
+again. A cell trains as a run of `marljax.run` in `<results>/cells/.training/<name>/`, with
+a checkpoint after every evaluation period: a cell stopped mid-way (a kill, the end of a
+session) resumes from its last checkpoint when its command runs again, and ends as it
+would have uninterrupted; the folder is deleted once the record is written. Records written
 before the best model was kept (chapter 3's committed ones) have no "best" and no best
 actors; the final model's fields read as before.
 """
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,12 +33,14 @@ from flax import serialization
 
 from marljax import report
 from marljax.config import TrainConfig
-from marljax.run import config_from_json, config_to_json
+from marljax.run import config_from_json, config_to_json, load_config, run
 from marljax.sweep import config_keys, config_seeds, evaluate_seeds
 from marljax.train import make_trainer
 
 Model = Literal["final", "best"]
 ACTOR_FILES: dict[str, str] = {"final": "actor", "best": "best"}  # <name>.<this>.msgpack
+TRAINING = ".training"  # cells/.training/<name>/: the run folder of a cell while it trains
+CURVES = ("episodes", "eval_return", "train_return")  # the per-period metrics a record keeps
 
 
 def write_atomically(path: Path, data: bytes) -> None:
@@ -80,12 +86,8 @@ def run_cell(
     trainer = make_trainer(config)
     seeds = config_seeds(config)
     log(f"{name}: training {config.algo} on {config.env} ({config.n_agents} agents), seeds {seeds}")
-    train = jax.jit(jax.vmap(trainer.train))
-    start = time.perf_counter()
-    states, metrics = jax.block_until_ready(train(config_keys(config)))
-    seconds = time.perf_counter() - start
-    if not np.all(np.asarray(metrics["finite"])):
-        raise RuntimeError(f"{name}: a loss or parameter became NaN or inf")
+    work = results_dir / "cells" / TRAINING / name
+    states, metrics, seconds = train_cell(work, name, config, log)
     final = evaluation_record(trainer.env, evaluate_seeds(trainer, states.actor))
     best = evaluation_record(trainer.env, evaluate_seeds(trainer, states.best_actor))
     best_return = np.asarray(states.best_return, dtype=float)
@@ -111,12 +113,36 @@ def run_cell(
         path = results_dir / "cells" / f"{name}.{ACTOR_FILES[model]}.msgpack"
         write_atomically(path, serialization.to_bytes(jax.device_get(actors)))
     write_atomically(record_path, (json.dumps(record, indent=1) + "\n").encode())
+    shutil.rmtree(work)  # its checkpoints: the record and the actors hold what is kept
     summary = final["metrics"]["return"], best["metrics"]["return"]
     log(
         f"{name}: reward {summary[0]['mean']:.2f} ± {summary[0]['std']:.2f} (final model),"
         f" {summary[1]['mean']:.2f} ± {summary[1]['std']:.2f} (best by training reward) in {seconds:.0f} s"
     )
     return record
+
+
+def train_cell(work: Path, name: str, config: TrainConfig, log=print) -> tuple[Any, dict[str, np.ndarray], float]:
+    """Trains a cell in its run folder `work` (`marljax.run`: a checkpoint after every
+    evaluation period), resuming from the last checkpoint where an earlier process stopped.
+    Returns the final train state (every seed), the per-period metrics `[seeds, periods]` of
+    `CURVES`, and the wall time of the training (compilation included) summed over the
+    processes that trained it, as far as each got through its last period."""
+    if (work / "config.json").exists() and load_config(work) != config:
+        raise ValueError(f"{work} holds a partly trained cell of another config; delete it to train this one")
+    elapsed = work / "seconds.json"
+    before = json.loads(elapsed.read_text())["seconds"] if elapsed.exists() else 0.0
+    start = time.perf_counter()
+
+    def on_period(done: int, total: int, metrics: dict) -> None:
+        seconds = before + time.perf_counter() - start
+        report.write_atomically(elapsed, json.dumps({"seconds": seconds}))
+        log(f"{name}: period {done} of {total} ({seconds:.0f} s)")
+
+    result = run(config, work, on_period=on_period, finish=False)
+    seconds = before + time.perf_counter() - start
+    curves = {metric: np.array([period[metric] for period in result.history]).T for metric in CURVES}
+    return result.state, curves, seconds
 
 
 def load_actors(results_dir: Path, record: dict, model: Model = "final") -> tuple[TrainConfig, Any]:

@@ -165,10 +165,13 @@ def run(
     on_period: Callable[[int, int, dict], None] | None = None,
     stop_after: int | None = None,
     loggers: Sequence[str] = (),
+    finish: bool = True,
 ) -> RunResult:
     """Trains (or resumes) the run in `run_dir`, then evaluates it. `on_period(done, total,
     metrics)` reports progress; `stop_after` ends early after that many periods (tests);
-    `loggers` ("tensorboard", "wandb") also write every period, as it goes (loggers.py)."""
+    `loggers` ("tensorboard", "wandb") also write every period, as it goes (loggers.py).
+    Without `finish`, the run ends with its last checkpoint: no evaluation, curves or GIF
+    (the experiments' cells evaluate it their own way)."""
     trainer = make_trainer(config)  # every check before anything compiles
     check_loggers(loggers)
     run_dir = Path(run_dir)
@@ -210,7 +213,7 @@ def run(
                 on_period(done, total, metrics)
         checkpointer.close()  # the last save is on disk before the results are written
         summary = {}
-        if done == total:
+        if done == total and finish:
             per_episode = evaluate_seeds(trainer, state.actor)
             summary = report.summarise(trainer.env, per_episode)
             report.write_evaluation(run_dir, trainer.env, config.algo, summary, config.final_eval_episodes, seeds)

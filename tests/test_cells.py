@@ -1,0 +1,33 @@
+"""The experiments' cells (experiments/cells.py): a cell stopped mid-way resumes from its
+last checkpoint and ends as one trained straight through; a partly trained cell of another
+config is refused before anything compiles."""
+
+import json
+
+import pytest
+
+from experiments import cells
+from experiments.chapter4 import budgets
+from marljax.run import config_to_json, run
+
+SMOKE = budgets.get("smoke").config("formation_control", 4, "ddpg")  # two evaluation periods
+
+
+@pytest.mark.slow  # three smoke trainings (about 2 minutes): make test-slow
+def test_a_stopped_cell_resumes_from_its_last_checkpoint(tmp_path):
+    work = tmp_path / "cells" / cells.TRAINING / "cell"
+    run(SMOKE, work, stop_after=1, finish=False)  # a process stopped after the first period
+    assert json.loads((work / "metrics.jsonl").read_text().splitlines()[0])["period"] == 1
+    resumed = cells.run_cell(tmp_path, "cell", SMOKE)
+    straight = cells.run_cell(tmp_path / "straight", "cell", SMOKE)
+    assert resumed["curve"] == straight["curve"] and len(resumed["curve"]["eval_return"][0]) == 2
+    assert resumed["metrics"] == straight["metrics"] and resumed["best"] == straight["best"]
+    assert not work.exists() and (tmp_path / "cells" / "cell.best.msgpack").exists()  # checkpoints gone, actors kept
+
+
+def test_a_partly_trained_cell_of_another_config_is_refused(tmp_path):
+    work = tmp_path / "cells" / cells.TRAINING / "cell"
+    work.mkdir(parents=True)
+    (work / "config.json").write_text(json.dumps(config_to_json(SMOKE.replace(batch_size=8))))
+    with pytest.raises(ValueError, match="holds a partly trained cell of another config; delete it to train this one"):
+        cells.run_cell(tmp_path, "cell", SMOKE)
