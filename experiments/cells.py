@@ -33,7 +33,7 @@ from flax import serialization
 
 from marljax import report
 from marljax.config import TrainConfig
-from marljax.run import config_from_json, config_to_json, load_config, run
+from marljax.run import TrainingDiverged, config_from_json, config_to_json, load_config, run
 from marljax.sweep import config_keys, config_seeds, evaluate_seeds
 from marljax.train import make_trainer
 
@@ -139,7 +139,10 @@ def train_cell(work: Path, name: str, config: TrainConfig, log=print) -> tuple[A
         report.write_atomically(elapsed, json.dumps({"seconds": seconds}))
         log(f"{name}: period {done} of {total} ({seconds:.0f} s)")
 
-    result = run(config, work, on_period=on_period, finish=False)
+    try:
+        result = run(config, work, on_period=on_period, finish=False)
+    except TrainingDiverged as error:  # resuming would diverge again from the same checkpoint
+        raise TrainingDiverged(f"{name}: {error}. To train the cell again from the start, delete {work}") from None
     seconds = before + time.perf_counter() - start
     curves = {metric: np.array([period[metric] for period in result.history]).T for metric in CURVES}
     return result.state, curves, seconds

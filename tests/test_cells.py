@@ -1,6 +1,6 @@
 """The experiments' cells (experiments/cells.py): a cell stopped mid-way resumes from its
-last checkpoint and ends as one trained straight through; a partly trained cell of another
-config is refused before anything compiles."""
+last checkpoint and ends as one trained straight through; a diverged cell says how to start
+it again; a partly trained cell of another config is refused before anything compiles."""
 
 import json
 
@@ -8,7 +8,7 @@ import pytest
 
 from experiments import cells
 from experiments.chapter4 import budgets
-from marljax.run import config_to_json, run
+from marljax.run import TrainingDiverged, config_to_json, run
 
 SMOKE = budgets.get("smoke").config("formation_control", 4, "ddpg")  # two evaluation periods
 
@@ -23,6 +23,18 @@ def test_a_stopped_cell_resumes_from_its_last_checkpoint(tmp_path):
     assert resumed["curve"] == straight["curve"] and len(resumed["curve"]["eval_return"][0]) == 2
     assert resumed["metrics"] == straight["metrics"] and resumed["best"] == straight["best"]
     assert not work.exists() and (tmp_path / "cells" / "cell.best.msgpack").exists()  # checkpoints gone, actors kept
+
+
+def test_a_diverged_cell_says_how_to_start_it_again(tmp_path, monkeypatch):
+    def diverge(*args, **kwargs):
+        raise TrainingDiverged("NaN or inf in losses or parameters during evaluation period 2 of 2")
+
+    monkeypatch.setattr(cells, "run", diverge)
+    work = tmp_path / "cells" / cells.TRAINING / "cell"
+    with pytest.raises(
+        TrainingDiverged, match=f"cell: NaN or inf .* period 2 of 2. To train the cell again from the start, delete {work}"
+    ):
+        cells.run_cell(tmp_path, "cell", SMOKE)
 
 
 def test_a_partly_trained_cell_of_another_config_is_refused(tmp_path):
