@@ -23,7 +23,7 @@ import dataclasses
 import json
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -173,6 +173,15 @@ def model_record(record: dict, model: Model = "final") -> dict:
 def cell_summary(record: dict, model: Model = "final") -> dict:
     """metric -> (mean, std) of a record's final or best model, for the tables."""
     return {name: (cell["mean"], cell["std"]) for name, cell in model_record(record, model)["metrics"].items()}
+
+
+def table_cells(rows: Sequence[Any], columns: Sequence[Any], cell: Callable[[Any, Any], dict | None]) -> dict:
+    """row -> column -> record of a results table, every row kept without its missing cells:
+    `cell(row, column)` is the record (trained first where the command's options choose it)
+    or None. The chapters' tables show every cell trained at the budget this way, so that a
+    run on a subset adds to the results rather than replacing them."""
+    found = {row: {column: cell(row, column) for column in columns} for row in rows}
+    return {row: {column: record for column, record in got.items() if record is not None} for row, got in found.items()}
 
 
 def refuse_unknown(choices: dict[str, tuple[Sequence[Any], Sequence[Any]]]) -> None:

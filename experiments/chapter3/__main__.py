@@ -20,7 +20,6 @@ subset adds to the results without dropping the rest.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -66,15 +65,6 @@ def labels(shown: dict[str, dict]) -> dict[str, str]:
     return {env: thesis.ENV_LABELS[env] for env in shown}
 
 
-def table_cells(rows: tuple, columns: tuple, chosen: Callable, cell: Callable) -> dict:
-    """row -> column -> record of a table's cells: the chosen ones (`chosen(row, column)`,
-    trained first) and every one trained before (`cell(row, column, train)` reads or trains
-    it), so that a run on a subset adds to the results rather than replacing them. Every row
-    is there, without the cells not trained."""
-    records = {row: {column: cell(row, column, chosen(row, column)) for column in columns} for row in rows}
-    return {row: {c: r for c, r in found.items() if r is not None} for row, found in records.items()}
-
-
 @dataclasses.dataclass
 class Experiment:
     budget: budgets.Budget
@@ -95,11 +85,10 @@ class Experiment:
     def table_3_1_cells(self) -> dict[str, dict[str, dict]]:
         """env -> algorithm -> record of table 3.1 (two agents; MAAC on Waterworld is NA)."""
         algos = {env: [a for a in thesis.ALGORITHMS if thesis.TABLE_3_1[env]["return"][a] is not None] for env in ENVS}
-        return table_cells(
+        return cells.table_cells(
             ENVS,
             thesis.ALGORITHMS,
-            lambda env, algo: env in self.envs and algo in self.algos and algo in algos[env],
-            lambda env, algo, train: self.cell(env, algo, train=train) if algo in algos[env] else None,
+            lambda env, algo: self.cell(env, algo, train=env in self.envs and algo in self.algos) if algo in algos[env] else None,
         )
 
     def write(self, name: str, text: str) -> None:
@@ -166,11 +155,10 @@ class Experiment:
         return intro + "\n\n" + "\n".join(lines) + "\n"
 
     def scaling(self, number: str, env: str, published: dict) -> None:
-        shown = table_cells(
+        shown = cells.table_cells(
             thesis.N_AGENTS,
             thesis.ALGORITHMS,
-            lambda n, algo: n in self.agents and algo in self.algos,
-            lambda n, algo, train: self.cell(env, algo, n, train=train),
+            lambda n, algo: self.cell(env, algo, n, train=n in self.agents and algo in self.algos),
         )
         results = {n: by_metric(records, env) for n, records in shown.items()}
         table = analysis.markdown_table(
@@ -195,12 +183,11 @@ class Experiment:
 
     def table_3_4(self) -> None:
         changes = {"md_maddpg": {}} | ABLATIONS  # variant -> MD-MADDPG's settings
-        shown = table_cells(
+        shown = cells.table_cells(
             ENVS,
             thesis.VARIANTS,
-            lambda env, variant: env in self.envs,
-            lambda env, variant, train: self.cell(
-                env, "md_maddpg", tag="" if variant == "md_maddpg" else variant, train=train, **changes[variant]
+            lambda env, variant: self.cell(
+                env, "md_maddpg", tag="" if variant == "md_maddpg" else variant, train=env in self.envs, **changes[variant]
             ),
         )
         results = {env: by_metric(records, env) for env, records in shown.items()}
@@ -211,9 +198,7 @@ class Experiment:
 
     def table_3_5(self) -> None:
         corrupted, clean = {}, {}
-        shown = table_cells(
-            ENVS, ("md_maddpg",), lambda env, _: env in self.envs, lambda env, _, train: self.cell(env, "md_maddpg", train=train)
-        )
+        shown = cells.table_cells(ENVS, ("md_maddpg",), lambda env, algo: self.cell(env, algo, train=env in self.envs))
         for env, record in ((env, row["md_maddpg"]) for env, row in shown.items() if row):
             config, actors = cells.load_actors(self.out, record)
             per_episode = cells.evaluate(config, actors, CORRUPTION_STD)

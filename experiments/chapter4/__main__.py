@@ -142,8 +142,7 @@ class Experiment:
         """setting -> algorithm -> record, for table 4.1 and its learning curves: the chosen
         cells (trained first, unless `only_trained`) and every cell trained before, so that a
         run on a subset adds to the results rather than replacing them."""
-        records = {setting: {algo: self.cell(setting, algo, optional=True) for algo in ALGORITHMS} for setting in settings}
-        return {setting: {a: r for a, r in row.items() if r is not None} for setting, row in records.items()}
+        return cells.table_cells(settings, ALGORITHMS, lambda setting, algo: self.cell(setting, algo, optional=True))
 
     def cdc_settings(self, settings: tuple[tuple[str, int], ...] = thesis.SETTINGS) -> list[tuple[str, int]]:
         """The settings of a CDC analysis: the chosen ones and those whose CDC cell is trained."""

@@ -64,8 +64,7 @@ class Experiment:
         """condition -> algorithm -> record of the cells every command shows: the chosen ones
         and every cell trained before, so that a run on a subset adds to the results rather
         than replacing them. Every condition is there, without cells where none is trained."""
-        found = {c: {a: self.cell(c, a) for a in ALGORITHMS} for c in CONDITIONS}
-        return {c: {a: r for a, r in row.items() if r is not None} for c, row in found.items()}
+        return cells.table_cells(CONDITIONS, ALGORITHMS, self.cell)
 
     def write(self, name: str, text: str) -> None:
         cells.write_result(self.out, name, text)
