@@ -136,3 +136,15 @@ def test_a_results_heading_names_the_machines_that_trained_its_cells(tmp_path):
         (tmp_path / "cells" / f"{name}.json").write_text(json.dumps(record))
     (tmp_path / "cells" / "index.json").write_text(json.dumps(["a", "b", "c", "d"]))
     assert cells.machines(tmp_path) == "Machines: CPU A; CPU B (1 older records name none)"
+
+
+def test_the_analyses_read_the_chosen_cells_and_those_trained_before(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained={"sync_cn-2-md_maddpg", "swapping_cn-2-md_maddpg-seeds"})
+    experiment = chapter3.Experiment(budgets.get("smoke"), tmp_path, envs=("sequential_cn",))
+    assert list(experiment.analysed_cells(chapter3.FIGURE_ENVS)) == ["sequential_cn", "sync_cn"]  # figures' order
+    assert calls == ["sequential_cn-2-md_maddpg"]  # the chosen cell trains, waterworld's and swapping's do not
+
+    def seed_study_cell(env, train):
+        return cells.run_cell(tmp_path, f"{env}-2-md_maddpg-seeds", None, train=train)
+
+    assert list(experiment.analysed_cells(chapter3.SEED_STUDY_FIGURES, seed_study_cell)) == ["swapping_cn", "sequential_cn"]

@@ -20,6 +20,7 @@ subset adds to the results without dropping the rest.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -38,6 +39,7 @@ from marljax.train import make_trainer
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter3"
 ENVS = tuple(thesis.ENV_METRICS)
 FIGURE_ENVS = ("sequential_cn", "swapping_cn", "sync_cn", "waterworld")
+SEED_STUDY_FIGURES = {"swapping_cn": "3_5", "sequential_cn": "3_6"}  # env -> the thesis's figure of its seed study
 PROBE_ENVS = ("sequential_cn", "swapping_cn", "sync_cn")  # memory-probe: the coordination tasks with a partner to locate
 FIGURE_CANDIDATES = 30  # episodes traced for figures 3.3, 3.4; `analysis.choose_episode` picks one
 SEED_STUDY_VARIABLES = "reward, distance travelled"  # the MANOVA's dependent variables, figures 3.5, 3.6
@@ -81,6 +83,15 @@ class Experiment:
         """The cell's record, trained first unless it is there (without `train`: None then)."""
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
         return cells.run_cell(self.out, name, self.budget.config(env, algo, n_agents, **changes), train=train)
+
+    def analysed_cells(self, envs: Sequence[str], cell: Callable[[str, bool], dict | None] | None = None) -> dict[str, dict]:
+        """env -> record of the MD-MADDPG cells an analysis of `envs` reads (figures, seeds,
+        memory-probe): the chosen environments' (trained first) and every other one trained
+        before at the budget, so that a run on a subset adds to the analysis's file rather than
+        replacing it. `cell(env, train)` finds a cell other than table 3.1's."""
+        cell = cell or (lambda env, train: self.cell(env, "md_maddpg", train=train))
+        found = {env: cell(env, env in self.envs) for env in envs}
+        return {env: record for env, record in found.items() if record is not None}
 
     def table_3_1_cells(self) -> dict[str, dict[str, dict]]:
         """env -> algorithm -> record of table 3.1 (two agents; MAAC on Waterworld is NA)."""
@@ -222,8 +233,7 @@ class Experiment:
     def figures(self) -> None:
         lines = ["| Environment | Vector | Agent | Variance explained by PC1-3 |", "|---|---|---|---:|"]
         choices = ["| Environment | Last phase | Episodes reaching it | Traced episode |", "|---|---|---:|---|"]
-        for env in (e for e in FIGURE_ENVS if e in self.envs):
-            record = self.cell(env, "md_maddpg")
+        for env, record in self.analysed_cells(FIGURE_ENVS).items():
             config, actors = cells.load_actors(self.out, record)
             trainer = make_trainer(config)
             actor = jax.tree.map(lambda x: x[0], actors)  # the first seed's policy
@@ -257,11 +267,14 @@ class Experiment:
     def seeds(self) -> None:
         lines = ["| Environment | MANOVA p (ours) | MANOVA p (thesis) |", "|---|---:|---:|"]
         study = dataclasses.replace(self.budget, seeds=self.budget.seed_study)
-        for env, figure in ((e, f) for e, f in (("swapping_cn", "3_5"), ("sequential_cn", "3_6")) if e in self.envs):
+
+        def seed_study_cell(env: str, train: bool) -> dict | None:
             if study.seeds == self.budget.seeds:  # table 3.1's run has the seeds already
-                record = self.cell(env, "md_maddpg")
-            else:
-                record = cells.run_cell(self.out, f"{env}-2-md_maddpg-seeds", study.config(env, "md_maddpg"))
+                return self.cell(env, "md_maddpg", train=train)
+            return cells.run_cell(self.out, f"{env}-2-md_maddpg-seeds", study.config(env, "md_maddpg"), train=train)
+
+        for env, record in self.analysed_cells(SEED_STUDY_FIGURES, seed_study_cell).items():
+            figure = SEED_STUDY_FIGURES[env]
             groups = [
                 np.stack([r, d], axis=1)
                 for r, d in zip(record["per_episode_return"], record["per_episode"]["distance_travelled"])
@@ -306,17 +319,16 @@ class Experiment:
         """Whether the memory carries information (memory_probe.py): the return with the device
         swapped for another episode's or reset each step, and the partner's position decoded
         with and without the read, per seed of table 3.1's MD-MADDPG cells."""
-        envs_run = [e for e in PROBE_ENVS if e in self.envs]
-        if not envs_run:
-            return print(f"memory-probe: none of {', '.join(PROBE_ENVS)} among --envs; skipped")
+        probed = self.analysed_cells(PROBE_ENVS)
+        if not probed:
+            return print(f"memory-probe: no MD-MADDPG cell of {', '.join(PROBE_ENVS)} chosen by --envs or trained; skipped")
         lines = [
             "| Environment | seed | return | swapped - none | reset - none | partner R², obs | obs + read |"
             " partner unseen: obs | obs + read | unseen steps |",
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         n_episodes = max(2, self.budget.final_episodes // self.budget.seeds)
-        for env in envs_run:
-            record = self.cell(env, "md_maddpg")
+        for env, record in probed.items():
             config, actors = cells.load_actors(self.out, record)
             trainer = make_trainer(config)
             vision = float(getattr(unwrapped(trainer.env).resolve(None), "vision_radius", float("inf")))
