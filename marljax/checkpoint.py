@@ -103,9 +103,12 @@ class Checkpointer:
         """Only the actor parameters of the state at `step` (default: the latest), shaped like
         `like`: what an evaluation needs. It reads checkpoints of any version of the train
         state whose actors have this layout (runs written before fields were added to it)."""
+        steps = sorted(self.manager.all_steps())
         step = self.latest_step() if step is None else step
         if step is None:
             raise ValueError(f"no checkpoint in {self.directory}")
+        if step not in steps:
+            raise ValueError(f"no checkpoint of step {step} in {self.directory}; its steps: {', '.join(map(str, steps))}")
         abstract = {"actor": jax.tree.map(ocp.utils.to_shape_dtype_struct, like)}
         here = jax.sharding.SingleDeviceSharding(jax.devices()[0])  # an evaluation's actors live on one device
         restore_args = jax.tree.map(lambda _: ocp.ArrayRestoreArgs(sharding=here), abstract)
@@ -115,9 +118,11 @@ class Checkpointer:
                 args = ocp.args.PyTreeRestore(item=abstract, restore_args=restore_args, partial_restore=True)
                 restored = reader.restore(path, args=args)
         except Exception as error:  # orbax raises many kinds; all mean the same to the user
+            earlier = [s for s in steps if s < step]
+            hint = f"; `marljax eval --step {max(earlier)}` reads the one before it" if earlier else ""
             raise ValueError(
                 f"cannot read the actors of the checkpoint at {path.parent}: it is damaged or was written by another"
-                f" config ({type(error).__name__}: {str(error)[:300]})"
+                f" config ({type(error).__name__}: {str(error)[:300]}){hint}"
             ) from error
         if [np.shape(x) for x in jax.tree.leaves(restored["actor"])] != [np.shape(x) for x in jax.tree.leaves(like)]:
             raise ValueError(f"the actors of the checkpoint at {path.parent} do not match this config's")

@@ -97,6 +97,10 @@ class Eval:
     of the number of agents, in an environment whose observations do not grow with it); the
     results go to eval_n_agents_<N>.{json,md}."""
 
+    step: int | None = None
+    """The checkpoint to evaluate, by its number of evaluation periods (default: the latest);
+    another writes eval_step_<S>.{json,md}."""
+
     def __call__(self) -> None:
         if not (self.run_dir / "config.json").exists():
             raise ValueError(f"{self.run_dir} is not a run folder (no config.json)")
@@ -112,7 +116,8 @@ class Eval:
         like = jax.eval_shape(jax.vmap(trainer.init_actor), config_keys(config))
         checkpointer = Checkpointer(self.run_dir / "checkpoints")
         try:
-            actors, step = checkpointer.restore_actors(like)
+            latest = checkpointer.latest_step()
+            actors, step = checkpointer.restore_actors(like, self.step)
         finally:
             checkpointer.close()
         per_episode = evaluate_seeds(trainer, actors, message_noise=self.message_noise, env=env)
@@ -126,6 +131,8 @@ class Eval:
             name += f"_message_noise_{self.message_noise:g}"
         if self.n_agents is not None:
             name += f"_n_agents_{self.n_agents}"
+        if step != latest:
+            name += f"_step_{step}"
         report.write_evaluation(self.run_dir, env, config.algo, summary, config.final_eval_episodes, seeds, name)
         console.print(f"checkpoint after {step} of {trainer.derived.n_periods} evaluation periods")
         console.print(report.table(env, config.algo, summary))

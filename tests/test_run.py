@@ -27,6 +27,13 @@ def final_actor(run_dir: Path, like):
     return step, [np.asarray(x) for x in jax.tree.leaves(state.actor)]
 
 
+def damage(run_dir: Path, step: int) -> None:
+    """Overwrites the array data of the run's checkpoint of `step`."""
+    for path in (run_dir / "checkpoints" / str(step)).rglob("*"):
+        if path.is_file() and path.stat().st_size > 0 and path.parent.name == "d":
+            path.write_bytes(b"not a checkpoint")
+
+
 @pytest.fixture(scope="module")
 def finished(tiny, tmp_path_factory):
     """One uninterrupted two-seed run: the reference of the resume tests."""
@@ -101,15 +108,28 @@ def test_a_damaged_checkpoint_is_refused_clearly(finished, tmp_path, monkeypatch
     printed (orbax's abandoned reads used to print `RuntimeError: Event loop is closed`)."""
     config, whole = finished
     shutil.copytree(whole.run_dir, tmp_path / "damaged")
-    for path in (tmp_path / "damaged" / "checkpoints" / "2").rglob("*"):
-        if path.is_file() and path.stat().st_size > 0 and path.parent.name == "d":
-            path.write_bytes(b"not a checkpoint")
+    damage(tmp_path / "damaged", step=2)
     printed = []
     monkeypatch.setattr(sys, "unraisablehook", printed.append)
     with pytest.raises(ValueError, match="cannot read the checkpoint .*; deleting that folder resumes from step 1"):
         run(config, tmp_path / "damaged")
     time.sleep(0.5)  # the abandoned reads finish
     assert printed == []
+
+
+def test_cli_eval_reads_an_earlier_checkpoint_when_the_latest_is_damaged(finished, capsys, tmp_path):
+    config, whole = finished
+    shutil.copytree(whole.run_dir, tmp_path / "damaged")
+    damage(tmp_path / "damaged", step=2)
+    with pytest.raises(SystemExit, match="cannot read the actors .*; `marljax eval --step 1` reads the one before it"):
+        cli.main(["eval", str(tmp_path / "damaged")])
+    with pytest.raises(SystemExit, match="no checkpoint of step 7 in .*; its steps: 1, 2"):
+        cli.main(["eval", str(tmp_path / "damaged"), "--step", "7"])
+    capsys.readouterr()
+    cli.main(["eval", str(tmp_path / "damaged"), "--step", "1"])
+    assert "checkpoint after 1 of 2" in capsys.readouterr().out
+    assert json.loads((tmp_path / "damaged" / "eval_step_1.json").read_text())["seeds"] == [0, 1]
+    assert (tmp_path / "damaged" / "eval.json").read_text() == (whole.run_dir / "eval.json").read_text()
 
 
 def test_divergence_stops_the_run_and_saves_nothing_bad(tiny, tmp_path):
