@@ -144,6 +144,17 @@ def test_a_run_on_a_subset_trains_it_and_keeps_the_cells_trained_before(tmp_path
     assert "| Dynamic Pack Control N = 4 | TarMAC | 7.25 ± 0.00 | 7.25 ± 0.00 | 7.25 |" in table
 
 
+def test_table_4_5_trains_the_thresholds_chosen_and_shows_every_one_trained(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained={"formation_control-4-cdc", "formation_control-4-cdc-s_0.01"})
+    chapter4.main("table-4-5", "smoke", thresholds=(0.1,), results_dir=tmp_path)
+    assert calls == ["formation_control-4-cdc-s_0.1"]  # two processes can train two thresholds side by side
+    table = (tmp_path / "smoke" / "table_4_5.md").read_text()
+    assert "| CDC s = 0.01 | 7.25 ± 0.00 (" in table and "| CDC s = 0.05 | 7.25 ± 0.00 (" in table
+    assert "| CDC s = 0.1 | 7.25 ± 0.00 (" in table and "| CDC s = 0.075 | — (" in table
+    with pytest.raises(SystemExit, match="unknown thresholds \\[0.2\\]; allowed: 0.01, 0.025, 0.05, 0.075, 0.1"):
+        chapter4.main("table-4-5", "smoke", thresholds=(0.2,), results_dir=tmp_path)
+
+
 def test_cdc_s_commands_without_cdc_are_skipped(tmp_path, capsys):
     for command in ("table-4-4", "figures-4-6-4-7", "figures-4-8-4-9", "figure-4-10", "table-4-5"):
         chapter4.main(command, "smoke", algos=("ddpg",), results_dir=tmp_path)

@@ -22,6 +22,7 @@ on a subset adds to the results without dropping the rest.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
@@ -109,6 +110,7 @@ class Experiment:
     agents: tuple[int, ...] = AGENTS
     test_agents: tuple[int, ...] = TEST_AGENTS
     only_trained: bool = False  # tables and figures of the cells there, training none
+    thresholds: tuple[float, ...] = tuple(THRESHOLDS)  # table 4.5's cells to train
 
     @property
     def out(self) -> Path:
@@ -121,15 +123,18 @@ class Experiment:
         """Whether --envs, --agents and --algos choose `algo` on `setting`."""
         return setting in self.selected((setting,)) and algo in self.algos
 
-    def cell(self, setting: tuple[str, int], algo: str, tag: str = "", optional: bool = False, **changes) -> dict | None:
+    def cell(
+        self, setting: tuple[str, int], algo: str, tag: str = "", optional: bool = False, train: bool = True, **changes
+    ) -> dict | None:
         """The record of `algo` on `setting`, trained unless it is there. A command that shows
         every trained cell (`optional`: table 4.1 and its learning curves) trains the chosen
         ones only and gets None for a missing cell it does not train; a command that needs the
-        cell trains it, or with `only_trained` refuses."""
+        cell trains it, or with `only_trained` refuses. Without `train`, a missing cell is not
+        trained whatever the options (table 4.5's thresholds not among --thresholds)."""
         env, n_agents = setting
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
         config = self.budget.config(env, n_agents, algo, **changes)
-        train = not self.only_trained and (self.chosen(setting, algo) or not optional)
+        train = train and not self.only_trained and (self.chosen(setting, algo) or not optional)
         record = cells.run_cell(self.out, name, config, same_config=True, train=train)
         if record is None and not optional:
             raise SystemExit(
@@ -433,11 +438,21 @@ class Experiment:
         self.write("heat_kernel_weights.md", text)
 
     # --- figure 4.10 and table 4.5 ------------------------------------------------------------
-    def cdc_variants(self, variants: dict[Any, tuple[str, dict]], tag: Any) -> dict[Any, dict]:
-        """The records of CDC's variants on table 4.5's setting (Formation Control N = 4), each
-        trained first; with `only_trained`, those trained (the others left out)."""
+    def cdc_variants(
+        self, variants: dict[Any, tuple[str, dict]], tag: Callable[[Any], str], chosen: Callable[[Any], bool] = lambda key: True
+    ) -> dict[Any, dict]:
+        """The records of CDC's variants on table 4.5's setting (Formation Control N = 4), the
+        `chosen` ones trained first; with `only_trained`, or for a variant not chosen, those
+        trained (the others left out)."""
         found = {
-            key: self.cell(thesis.THRESHOLD_SETTING, "cdc", tag(key), optional=self.only_trained, **changes)
+            key: self.cell(
+                thesis.THRESHOLD_SETTING,
+                "cdc",
+                tag(key),
+                optional=self.only_trained or not chosen(key),
+                train=chosen(key),
+                **changes,
+            )
             for key, (_, changes) in variants.items()
         }
         return {key: record for key, record in found.items() if record is not None}
@@ -463,7 +478,7 @@ class Experiment:
         if self.without_cdc("table-4-5", self.selected((thesis.THRESHOLD_SETTING,))):
             return
         variants = {s: ("", changes) for s, changes in THRESHOLDS.items()}
-        records = self.cdc_variants(variants, lambda s: f"s_{s:g}" if THRESHOLDS[s] else "")
+        records = self.cdc_variants(variants, lambda s: f"s_{s:g}" if THRESHOLDS[s] else "", lambda s: s in self.thresholds)
         metrics = thesis.ENV_METRICS[thesis.THRESHOLD_SETTING[0]]
         columns = [(m, thesis.METRIC_LABELS[m]) for m in metrics]
         mine = {s: ours(r, metrics) for s, r in records.items()}
@@ -512,13 +527,15 @@ def main(
     algos: tuple[str, ...] = ALGORITHMS,
     agents: tuple[int, ...] = AGENTS,
     test_agents: tuple[int, ...] = TEST_AGENTS,
+    thresholds: tuple[float, ...] = tuple(THRESHOLDS),
     results_dir: Path = ROOT,
     only_trained: bool = False,
 ) -> None:
     """Runs one chapter 4 experiment (or all) at a budget, training the cells of the chosen
     environments, algorithms and numbers of agents (table 4.1's settings by team size);
     table 4.1, its learning curves and CDC's analyses also show every cell trained before.
-    --test-agents: the teams table 4.3 tests Pack Control's N = 4 actors with. With
+    --test-agents: the teams table 4.3 tests Pack Control's N = 4 actors with; --thresholds:
+    the values of s whose cells table 4.5 trains (it shows every one trained). With
     --only-trained, table 4.1, its learning curves, figure 4.10 and table 4.5 show the cells
     already trained and train none (the others "—")."""
     cells.refuse_unknown(
@@ -527,9 +544,10 @@ def main(
             "algos": (algos, ALGORITHMS),
             "agents": (agents, AGENTS),
             "test_agents": (test_agents, TEST_AGENTS),
+            "thresholds": (thresholds, tuple(THRESHOLDS)),
         }
     )
-    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, test_agents, only_trained)
+    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, test_agents, only_trained, thresholds)
     cells.run_commands(COMMANDS, command, experiment)
 
 
