@@ -182,8 +182,10 @@ def test_unknown_choices_are_refused_with_what_is_allowed(tmp_path):
         budgets.get("reduced").config("formation_control", 5, "maddpg")
 
 
-def test_the_budgets_follow_section_4_3_2():
+def test_the_budgets_follow_section_4_3_2(tmp_path):
     b = budgets.get("thesis")
+    heading = chapter4.Experiment(b, tmp_path).heading("Table")
+    assert "Budget `thesis`: the thesis's training episodes (section 4.3.2), an evaluation every 1,000 episodes" in heading
     formation, navigation, scalable = (b.config(*s, "maddpg") for s in (SETTING, ("navigation_control", 3), ("pack_control", 8)))
     assert (formation.total_steps, formation.learning_starts, formation.eval_every) == (50_000 * 50, 50_000, 50_000)
     assert derive(formation).n_periods == 49 and navigation.total_steps == 100_000 * 25 and scalable.total_steps == 30_000 * 50

@@ -159,11 +159,12 @@ class Experiment:
     def heading(self, title: str) -> str:
         b = self.budget
         sizes = ", ".join(f"{name} {value}" for name, value in b.sizes.items())
-        episodes = (
-            f"{b.smoke_episodes} training episodes per setting"
-            if b.smoke_episodes is not None
-            else f"{b.episode_fraction:g} of the thesis's training episodes (section 4.3.2)"
-        )
+        if b.smoke_episodes is not None:
+            episodes = f"{b.smoke_episodes} training episodes per setting"
+        elif b.episode_fraction == 1:
+            episodes = "the thesis's training episodes (section 4.3.2)"
+        else:
+            episodes = f"{b.episode_fraction:g} of the thesis's training episodes (section 4.3.2)"
         return (
             f"# {title}\n\nBudget `{b.name}`: {episodes}, an evaluation every {b.episodes_per_period:,} episodes,"
             f" seeds {', '.join(map(str, b.seed_numbers()))}, minibatches of {b.batch_size}, {sizes};"
