@@ -110,7 +110,7 @@ class Experiment:
     agents: tuple[int, ...] = AGENTS
     test_agents: tuple[int, ...] = TEST_AGENTS
     only_trained: bool = False  # tables and figures of the cells there, training none
-    thresholds: tuple[float, ...] = tuple(THRESHOLDS)  # table 4.5's cells to train
+    thresholds: tuple[float, ...] = tuple(thesis.TABLE_4_5)  # table 4.5's cells to train
 
     @property
     def out(self) -> Path:
@@ -528,7 +528,7 @@ def main(
     algos: tuple[str, ...] = ALGORITHMS,
     agents: tuple[int, ...] = AGENTS,
     test_agents: tuple[int, ...] = TEST_AGENTS,
-    thresholds: tuple[float, ...] = tuple(THRESHOLDS),
+    thresholds: tuple[float, ...] = tuple(thesis.TABLE_4_5),
     results_dir: Path = ROOT,
     only_trained: bool = False,
 ) -> None:
@@ -545,7 +545,7 @@ def main(
             "algos": (algos, ALGORITHMS),
             "agents": (agents, AGENTS),
             "test_agents": (test_agents, TEST_AGENTS),
-            "thresholds": (thresholds, tuple(THRESHOLDS)),
+            "thresholds": (thresholds, tuple(thesis.TABLE_4_5)),
         }
     )
     experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, test_agents, only_trained, thresholds)
