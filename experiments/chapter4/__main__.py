@@ -46,6 +46,7 @@ ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapte
 ALGORITHMS: tuple[str, ...] = thesis.THESIS_ALGORITHMS
 ENVS: tuple[str, ...] = tuple(thesis.ENV_LABELS)
 TEST_AGENTS: tuple[int, ...] = tuple(thesis.TABLE_4_3)  # table 4.3's 3 to 8
+THRESHOLD_VALUES: tuple[float, ...] = tuple(thesis.TABLE_4_5)  # table 4.5's five values of s
 AGENTS: tuple[int, ...] = tuple(sorted({n for _, n in thesis.SETTINGS}))  # table 4.1's team sizes
 FIGURES: dict[str, tuple[tuple[str, int], ...]] = {  # the settings of each figure's panels, in its order
     "4_4": (("navigation_control", 3), ("navigation_control", 10), ("line_control", 4), ("line_control", 10)),
@@ -110,7 +111,7 @@ class Experiment:
     agents: tuple[int, ...] = AGENTS
     test_agents: tuple[int, ...] = TEST_AGENTS
     only_trained: bool = False  # tables and figures of the cells there, training none
-    thresholds: tuple[float, ...] = tuple(thesis.TABLE_4_5)  # table 4.5's cells to train
+    thresholds: tuple[float, ...] = THRESHOLD_VALUES  # table 4.5's cells to train
 
     @property
     def out(self) -> Path:
@@ -528,7 +529,7 @@ def main(
     algos: tuple[str, ...] = ALGORITHMS,
     agents: tuple[int, ...] = AGENTS,
     test_agents: tuple[int, ...] = TEST_AGENTS,
-    thresholds: tuple[float, ...] = tuple(thesis.TABLE_4_5),
+    thresholds: tuple[float, ...] = THRESHOLD_VALUES,
     results_dir: Path = ROOT,
     only_trained: bool = False,
 ) -> None:
@@ -545,7 +546,7 @@ def main(
             "algos": (algos, ALGORITHMS),
             "agents": (agents, AGENTS),
             "test_agents": (test_agents, TEST_AGENTS),
-            "thresholds": (thresholds, tuple(thesis.TABLE_4_5)),
+            "thresholds": (thresholds, THRESHOLD_VALUES),
         }
     )
     experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, test_agents, only_trained, thresholds)
