@@ -38,12 +38,15 @@ Decisions where the thesis is silent:
   each observation are stored with the transition and given to the networks and the
   losses, which leave inactive agents out. An environment without masks stores none, and
   its computation is exactly the one without them.
-- Sequence replay (an algorithm's `sequence_length` L > 1): the buffer keeps each
-  environment's transitions in time order (flashbax's trajectory buffer) with the carry
-  each step started from; a sample is L consecutive steps, and the actors' carry is
-  recomputed with the parameters being trained (or the targets) from the first step's
-  stored carry over the first L - 1 steps (the burn-in, restarted where an episode
-  starts), so that the last step's outputs are differentiable through the recurrence.
+- Sequence replay (an algorithm's `sequence_length` is an integer L, not None): the
+  buffer keeps each environment's transitions in time order (flashbax's trajectory
+  buffer) with the carry each step started from; a sample is L consecutive steps, and the
+  actors' carry is recomputed with the parameters being trained (or the targets) from the
+  first step's stored carry over the first L - 1 steps (the burn-in, restarted where an
+  episode starts). As in R2D2 (Kapturowski et al. 2019), the burn-in only produces the
+  start state: no gradient flows back through it, so the loss differentiates the last
+  step alone (its outputs, through the carry's effect on them, still reach every
+  parameter of the recurrent network), at the backward pass of one step instead of L.
 """
 
 from __future__ import annotations
@@ -136,7 +139,11 @@ class Learner:
     networks: algorithms.ActorCritic
     head: ActionHead
     buffer: Any  # the flashbax buffer's functions
-    sequence_length: int  # 1: single transitions
+    sequence_length: int | None  # None: single transitions; L: sequences of L steps
+
+    @property
+    def replays_sequences(self) -> bool:
+        return self.sequence_length is not None
 
 
 def validate(config: TrainConfig) -> tuple[Any, algorithms.Algorithm, Derived]:
@@ -250,7 +257,7 @@ def collect(learner: Learner, state: TrainState, n_steps: int) -> tuple[TrainSta
     config, venv, networks, head = learner.config, learner.venv, learner.networks, learner.head
     n = learner.env.n_agents
     act = jax.vmap(networks.step, in_axes=(None, 0, 0, 0))  # the B environments at once
-    sequences = learner.sequence_length > 1
+    sequences = learner.replays_sequences
 
     def step(state, _):
         key, key_act, key_env = jax.random.split(state.key, 3)
@@ -296,7 +303,7 @@ def replay(learner: Learner, sample: Transition) -> objectives.Replay:
     """A sampled minibatch as the losses see it (`objectives.Replay`)."""
     networks = learner.networks
     act = jax.vmap(networks.step, in_axes=(None, 0, 0, 0))
-    if learner.sequence_length == 1:
+    if not learner.replays_sequences:
         return objectives.Replay(
             batch=sample,
             outputs=lambda params: networks.policy(params, sample.obs, sample.context, sample.masks),
@@ -309,7 +316,7 @@ def replay(learner: Learner, sample: Transition) -> objectives.Replay:
 
     def run(params):
         """(outputs at the last step `[B, N, A]`, the carry it left) from each window's first
-        stored carry, with `params`: the burn-in."""
+        stored carry, with `params`: the burn-in, then the trained step."""
 
         def one(window):  # leaves [L, ...]
             def body(carry, t):
@@ -318,8 +325,11 @@ def replay(learner: Learner, sample: Transition) -> objectives.Replay:
                 out, _, carry = networks.step(params, t.obs, carry, t.masks)
                 return carry, out
 
-            carry, outs = jax.lax.scan(body, jax.tree.map(lambda x: x[0], window.carry), window)
-            return outs[-1], carry
+            burn_in = jax.tree.map(lambda x: x[:-1], window)
+            start, _ = jax.lax.scan(body, jax.tree.map(lambda x: x[0], window.carry), burn_in)
+            # The burn-in only sets the start state (R2D2): no backward pass through it.
+            carry, out = body(jax.lax.stop_gradient(start), jax.tree.map(lambda x: x[-1], window))
+            return out, carry
 
         return jax.vmap(one)(sample)
 
@@ -523,7 +533,7 @@ def example_transition(learner: Learner, actor: Any, obs: jax.Array, masks: dict
     networks, n = learner.networks, obs.shape[-2]
     carry = networks.init_carry(n, masks)
     _, context, _ = networks.step(actor, obs, carry, masks)
-    sequences = learner.sequence_length > 1
+    sequences = learner.replays_sequences
     return Transition(
         obs=obs,
         action=jnp.zeros((n, learner.env.action_size)),
@@ -576,10 +586,10 @@ def init(learner: Learner, key: jax.Array, hparams: HyperParams | None = None) -
     return state
 
 
-def make_buffer(config: TrainConfig, sequence_length: int) -> Any:
-    """flashbax's item buffer for single transitions; its trajectory buffer, one time axis per
-    environment, for sequences."""
-    if sequence_length == 1:
+def make_buffer(config: TrainConfig, sequence_length: int | None) -> Any:
+    """flashbax's item buffer for single transitions (`sequence_length` None); its trajectory
+    buffer, one time axis per environment, for sequences."""
+    if sequence_length is None:
         return fbx.make_item_buffer(
             max_length=config.buffer_size, min_length=config.batch_size, sample_batch_size=config.batch_size, add_batches=True
         )
@@ -599,7 +609,7 @@ def make_learner(config: TrainConfig) -> Learner:
     settings = config.settings()
     sequence_length = algorithm.sequence_length(settings)
     room = min(config.buffer_size // config.n_envs, derived.warmup_steps)
-    if sequence_length > room:
+    if sequence_length is not None and sequence_length > room:
         raise ValueError(
             f"{config.algo} replays sequences of {sequence_length} steps of each environment (ST-MARL: burn_in + 1):"
             f" they must fit in the buffer (buffer_size / n_envs = {config.buffer_size // config.n_envs} steps) and in"

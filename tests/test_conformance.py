@@ -54,7 +54,7 @@ def test_step_and_policy_agree_at_the_stored_context(name):
     networks = trainer.networks
     act = jax.jit(jax.vmap(networks.step, in_axes=(None, 0, 0, 0)))  # jitted: eager dispatch takes longer than compiling
     out, context, carry = act(state.actor, state.obs, state.carry, state.masks)
-    if trainer.learner.sequence_length > 1:  # the burn-in from stored carries reproduces acting's outputs
+    if trainer.learner.replays_sequences:  # the burn-in from stored carries reproduces acting's outputs
         replay = trainer.replay(batch_of(trainer, state))
         last = replay.batch
         again, _, _ = act(state.actor, last.obs, last.carry, last.masks)
@@ -62,6 +62,23 @@ def test_step_and_policy_agree_at_the_stored_context(name):
         return
     policy = jax.jit(networks.policy)
     np.testing.assert_allclose(policy(state.actor, state.obs, context, state.masks), out, rtol=1e-5, atol=1e-6)
+
+
+def test_the_burn_in_sets_the_start_state_and_passes_it_no_gradient():
+    """R2D2's burn-in: the trained step's outputs depend on the carry stored at the window's
+    start (through the recomputed burn-in) but send it no gradient."""
+    trainer, state = warmed_up("toy_recurrent")
+    sample = batch_of(trainer, state)
+    sample = sample.replace(first=jnp.zeros_like(sample.first))  # no episode restarts the carry inside a window
+
+    @jax.jit
+    def outputs(carry):
+        return trainer.replay(sample.replace(carry=carry)).outputs(state.actor)
+
+    moved = jax.tree.map(lambda c: c + 1.0, sample.carry)
+    assert not np.allclose(outputs(sample.carry), outputs(moved), atol=1e-3)
+    grads = jax.jit(jax.grad(lambda carry: jnp.sum(outputs(carry))))(sample.carry)
+    assert all(np.all(g == 0) for g in jax.tree.leaves(grads))
 
 
 @pytest.mark.parametrize("name", NAMES)

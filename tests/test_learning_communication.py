@@ -25,9 +25,9 @@ def test_a_communication_method_learns_cooperative_navigation(bar, algo):  # noq
 
 def test_st_marl_learns_cooperative_navigation(bar):  # noqa: F811
     """Its sequence replay recomputes 5 steps per sample, so a fifth of the schedule (2,000
-    episodes; about 6 minutes here), and the bar halfway from random to scripted (above
-    random by a clear margin; MADDPG's and ST-MARL's returns after 2,000 episodes are -45 to
-    -48, against random's -109 and a bar of -60)."""
+    episodes; about 90 s here), and the bar halfway from random to scripted (above random by
+    a clear margin; MADDPG's and ST-MARL's returns after 2,000 episodes are -44 to -48,
+    against random's -109 and a bar of -60)."""
     _, scripted, random = bar
     threshold = (scripted + random) / 2
     returns = learned_return(CONFIG.replace(algo="st_marl", total_steps=201_000, eval_every=20_000))

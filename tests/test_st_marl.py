@@ -14,6 +14,11 @@ from marljax.train import make_trainer
 
 HIDDEN = (8,)
 HEADS = 2
+TINY = (
+    TrainConfig(env="formation_control", algo="st_marl", n_agents=3)
+    .replace(actor_hidden=HIDDEN, critic_hidden=(8,), graph_heads=HEADS, n_envs=2, batch_size=16, buffer_size=1_000)
+    .replace(update_every=20, learning_starts=40, total_steps=80, eval_every=40, eval_episodes=2)
+)
 
 
 def dense(params: dict, x: np.ndarray) -> np.ndarray:
@@ -78,6 +83,18 @@ def test_a_rollout_equals_a_hand_computation_step_by_step(order):
 def test_it_replays_sequences_of_the_burn_in_and_one_step():
     config = TrainConfig(env="formation_control", algo="st_marl", n_agents=3).replace(actor_hidden=HIDDEN, burn_in=3)
     assert make_trainer(config).learner.sequence_length == 4
+
+
+def test_a_burn_in_of_0_trains_its_step_from_the_stored_carry():
+    config = TINY.replace(burn_in=0)
+    trainer = make_trainer(config)
+    assert trainer.learner.sequence_length == 1 and trainer.learner.replays_sequences
+    state = jax.jit(trainer.init)(jax.random.key(0))
+    replay = trainer.replay(jax.jit(trainer.buffer.sample)(state.buffer, jax.random.key(1)).experience)
+    last = replay.batch
+    act = jax.vmap(trainer.networks.step, in_axes=(None, 0, 0, 0))
+    expected, _, _ = jax.jit(act)(state.actor, last.obs, last.carry, last.masks)
+    np.testing.assert_allclose(jax.jit(replay.outputs)(state.actor), expected, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize(

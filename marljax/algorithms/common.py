@@ -28,7 +28,7 @@ later) must be recomputed from stored inputs inside `policy`, or the message hea
 gradient: `delayed_messages` builds that contract once (the messages of step t - 1 are
 recomputed from the stored observation of t - 1 and the messages of t - 2). Recurrent
 agents whose carry cannot be recomputed from one stored step instead replay sequences
-(`Algorithm.sequence_length` > 1): the learner stores the carry each step started from and
+(an integer `Algorithm.sequence_length`): the learner stores the carry each step started from and
 recomputes it over a burn-in window with the current parameters (`marljax.train`).
 
 Which algorithm replays what: every chapter 3 algorithm replays single transitions (MD-MADDPG
@@ -167,9 +167,10 @@ class Algorithm:
     the arrays, and no agent ids)."""
     communication: Communication = Communication()
     """How its agents share information (tables 4.2 and 5.2 are written from it)."""
-    sequence_length: Callable[[Any], int] = lambda settings: 1
-    """Transitions per replayed sample: 1 replays single transitions; L > 1 replays sequences
-    of L, the carry recomputed over the first L - 1 (the burn-in)."""
+    sequence_length: Callable[[Any], int | None] = lambda settings: None
+    """`settings -> None` replays single transitions; `-> L` (an integer >= 1) replays
+    sequences of L steps, the carry recomputed over the first L - 1 (the burn-in, without
+    gradient; L = 1 starts from the stored carry)."""
 
 
 def everyone(obs: jax.Array) -> jax.Array:

@@ -13,8 +13,10 @@ for every agent i (one set of parameters for every agent), in the thesis's order
 The LSTM state is the carry, zero at an episode's start. What the agents share is read in
 the same step (table 4.2: not delayed). The learner replays sequences of `burn_in` + 1
 steps and recomputes the carry from the first step's stored state with the current
-parameters (`Algorithm.sequence_length`), so the gradient of the last step's action
-reaches the encoder, the attention and the LSTM. The critics are MADDPG's.
+parameters (`Algorithm.sequence_length`); the gradient of the last step's action reaches
+the encoder, the attention and the LSTM (its input and recurrent weights) through that
+step, and stops at the carry the burn-in produced, as R2D2's burn-in does (Kapturowski et
+al. 2019; `marljax.train`). The critics are MADDPG's.
 
 Decisions where the sources are silent or disagree (comm-methods.md section 4):
 - **The order of the two parts** (`order`). The thesis says attention first, its features
@@ -30,7 +32,8 @@ Decisions where the sources are silent or disagree (comm-methods.md section 4):
   paper's values are not known.
 - **The burn-in** (`burn_in`, 4): Formation's and Line's episodes are 50 steps; the stored
   state is at most a few updates old, and 4 steps refresh most of its stale part at 5
-  times the cost of a single transition's recomputation.
+  times the forward cost of a single transition's recomputation (the backward pass is
+  one step's). `burn_in` 0 starts the trained step from the stored carry as it is.
 """
 
 from __future__ import annotations
