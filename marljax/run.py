@@ -45,7 +45,7 @@ from marljax.checkpoint import Checkpointer
 from marljax.config import TrainConfig
 from marljax.loggers import check_loggers, open_loggers
 from marljax.sweep import config_keys, config_seeds, evaluate_seeds, seed_sharding
-from marljax.train import Trainer, make_trainer
+from marljax.train import Trainer, check_memory, make_trainer
 
 
 class TrainingDiverged(RuntimeError):
@@ -173,6 +173,7 @@ def run(
     Without `finish`, the run ends with its last checkpoint: no evaluation, curves or GIF
     (the experiments' cells evaluate it their own way)."""
     trainer = make_trainer(config)  # every check before anything compiles
+    check_memory(config, trainer.learner.buffer_bytes, checkpointed=True)
     check_loggers(loggers)
     run_dir = Path(run_dir)
     lock = _prepare_dir(run_dir, config, overwrite)

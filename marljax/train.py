@@ -141,6 +141,8 @@ class Learner:
     buffer: Any  # the flashbax buffer's functions
     sequence_length: int | None  # None: single transitions; L: sequences of L steps
 
+    buffer_bytes: int = 0  # of the seeds' replay buffers (`make_learner` measures them)
+
     @property
     def replays_sequences(self) -> bool:
         return self.sequence_length is not None
@@ -180,30 +182,52 @@ def validate(config: TrainConfig) -> tuple[Any, algorithms.Algorithm, Derived]:
     return env, algorithm, derive(config)
 
 
+HOST = "this machine's RAM"
+
+
 def available_memory(n_seeds: int) -> tuple[int, str]:
     """Bytes free for the seeds' buffers, and where: the accelerators' memory (over the devices
-    the seeds are sharded on), or the host's available RAM on a CPU."""
+    the seeds are sharded on), or the host's available RAM on a CPU (`HOST`)."""
     devices = jax.devices()[: math.gcd(n_seeds, len(jax.devices()))]
     stats = [device.memory_stats() for device in devices] if devices[0].platform != "cpu" else []
     if stats and all(s and "bytes_limit" in s for s in stats):
         free = sum(s["bytes_limit"] - s.get("bytes_in_use", 0) for s in stats)
         return free, f"{len(devices)} {devices[0].device_kind} device(s)"
-    return psutil.virtual_memory().available, "this machine's RAM"
+    return host_memory(), HOST
 
 
-def check_memory(config: TrainConfig, example: Any) -> int:
-    """The bytes the replay buffers need (buffer_size transitions shaped like `example`, per
-    seed); refuses a config whose buffers do not fit in the memory available now."""
-    per_transition = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(example))
-    needed = config.buffer_size * per_transition * config.seeds
+def host_memory() -> int:
+    return psutil.virtual_memory().available
+
+
+def buffer_bytes(config: TrainConfig, example: Any) -> int:
+    """The bytes of the seeds' replay buffers: buffer_size transitions shaped like `example`, per seed."""
+    return config.buffer_size * sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(example)) * config.seeds
+
+
+def check_memory(config: TrainConfig, needed: int, checkpointed: bool = False) -> None:
+    """Refuses a config whose replay buffers (`needed` bytes) do not fit in the memory
+    available now. A checkpointed run (`marljax.run`) copies the whole state into host RAM
+    after each period and trains on while orbax writes it (an asynchronous save), so its
+    host RAM must hold a second copy of the buffers: on a CPU, twice the buffers in all."""
+    what = (
+        f"the replay buffers need {needed / 2**30:,.1f} GiB (buffer_size {config.buffer_size:,} x"
+        f" {needed // (config.buffer_size * config.seeds):,} bytes per transition x {config.seeds} seed(s))"
+    )
+    advice = "lower buffer_size or seeds"
     available, where = available_memory(config.seeds)
-    if needed > available:
+    if checkpointed and where == HOST and 2 * needed > available:
         raise ValueError(
-            f"the replay buffers need {needed / 2**30:,.1f} GiB (buffer_size {config.buffer_size:,} x {per_transition:,}"
-            f" bytes per transition x {config.seeds} seed(s)), but {where} has {available / 2**30:,.1f} GiB available;"
-            " lower buffer_size or seeds"
+            f"{what} and the checkpoint's copy of them as much again ({2 * needed / 2**30:,.1f} GiB in all), but"
+            f" {where} has {available / 2**30:,.1f} GiB available; {advice}"
         )
-    return needed
+    if needed > available:
+        raise ValueError(f"{what}, but {where} has {available / 2**30:,.1f} GiB available; {advice}")
+    if checkpointed and where != HOST and needed > host_memory():
+        raise ValueError(
+            f"{what} on {where}, and the checkpoint's copy of them as much of {HOST}, which has"
+            f" {host_memory() / 2**30:,.1f} GiB available; {advice}"
+        )
 
 
 def _optimizer(learning_rate: jax.Array, clip: float) -> optax.GradientTransformation:
@@ -634,8 +658,9 @@ def make_learner(config: TrainConfig) -> Learner:
         masks = jax.tree.map(lambda x: x[0], env_masks(envs.VecEnv(env, 1), env_state))
         return example_transition(learner, networks.init(key, obs[0])[0], obs[0], masks)
 
-    check_memory(config, jax.eval_shape(example, jax.random.key(0)))  # traced only: nothing compiles
-    return learner
+    needed = buffer_bytes(config, jax.eval_shape(example, jax.random.key(0)))  # traced only: nothing compiles
+    check_memory(config, needed)
+    return dataclasses.replace(learner, buffer_bytes=needed)
 
 
 @dataclasses.dataclass(frozen=True)

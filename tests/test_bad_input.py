@@ -62,6 +62,35 @@ def test_a_buffer_larger_than_memory_is_refused(tiny, tmp_path, memory):
         make_train(dataclasses.replace(tiny, buffer_size=2_000_000_000))
 
 
+@pytest.mark.parametrize(
+    ("where", "host", "message"),
+    [  # 10.1 GiB of buffers (45 million transitions of 241 bytes)
+        (
+            train_module.HOST,
+            16,
+            r"and the checkpoint's copy of them as much again \(20\.2 GiB in all\), but this machine's RAM has 16\.0",
+        ),
+        (
+            "1 H100 device(s)",
+            8,
+            r"on 1 H100 device\(s\), and the checkpoint's copy of them as much of this machine's RAM, which has 8\.0",
+        ),
+    ],
+)
+def test_a_checkpointed_run_needs_host_memory_for_the_buffers_copy(tiny, tmp_path, monkeypatch, where, host, message):
+    """orbax copies the state into host RAM after each period while training goes on: the
+    buffers must fit twice on a CPU, and once in the host beside an accelerator's."""
+    monkeypatch.setattr(train_module, "available_memory", lambda n_seeds: (16 * 2**30, where))
+    monkeypatch.setattr(train_module, "host_memory", lambda: host * 2**30)
+    config = dataclasses.replace(tiny, buffer_size=45_000_000)
+    needed = make_trainer(config).learner.buffer_bytes  # fits once in 16 GiB: built, nothing refused
+    assert needed == 45_000_000 * 241
+    monkeypatch.setattr(run_module, "_compiled", lambda *args: pytest.fail("compiled before the memory was checked"))
+    with pytest.raises(ValueError, match=message):
+        run(config, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+
+
 def test_available_memory_is_the_machines():
     available, where = train_module.available_memory(1)
     assert available > 2**20 and where
