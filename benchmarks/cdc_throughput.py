@@ -1,12 +1,16 @@
-"""CDC's cost: training throughput against MADDPG, the heat kernel's share, and the routes to it.
+"""CDC's cost: training throughput against MADDPG, where an update round goes, and the heat kernel's routes.
 
 1. Training frames (collected transitions) per second of CDC and MADDPG on Formation
    Control with 4 and 10 agents, one run each, in this one process: the thesis's schedule
    (10 environments, one update round per 100 frames, minibatches of 1,024, a buffer of
    10^6) and section 4.3.2's 64-unit networks (MADDPG's actors and critics (64, 64)); one
    evaluation period of `--frames` frames after the warm-up, compilation excluded.
-2. The heat kernel's share of an update round: CDC's round against the same round with
-   the heat kernel replaced by uniform weights (`aggregation="mean"`, the same networks).
+2. The share of an update round that the heat kernel and the edge network phi_s take:
+   CDC's round against the same round with uniform weights in place of the heat kernel
+   (`aggregation="mean"`, the same networks; the edge weights are then unused, so XLA
+   drops phi_s with them);
+   and where the round goes: its floating-point operations by XLA's count and its time,
+   with CDC's parts removed in turn (`ROUND_VARIANTS`), against MADDPG's round.
 3. The grid H(p_k), k = 1..300, dp = 0.05, for B = 1,024 graphs of N = 4 (forward) and H* at
    the critical times with its gradient (value and gradient of a scalar of H*), by:
    one `jax.scipy.linalg.expm` then 300 multiplications in a `lax.scan`; one `expm` per
@@ -60,11 +64,54 @@ def config(algo: str, n_agents: int, frames: int, **changes) -> TrainConfig:
     ).replace(**changes)
 
 
-def update_round_seconds(cfg: TrainConfig) -> float:
+def update_round(cfg: TrainConfig) -> tuple[float, float]:
+    """(seconds, floating-point operations) of one update round: the best of 20 calls, and
+    XLA's count of the compiled round's operations (its cost analysis)."""
     trainer = make_trainer(cfg)
     state = jax.block_until_ready(jax.jit(trainer.init)(jax.random.key(0)))
     update = jax.jit(lambda state: trainer.update(state)[0].replace(buffer=()))
-    return best_time(update, state, repeats=20)
+    cost = update.lower(state).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost  # a list of one per device in older jaxlibs
+    return best_time(update, state, repeats=20), float(cost["flops"])
+
+
+# One update round with CDC's parts removed in turn: what each costs is the difference. All
+# of them at N = BREAKDOWN_AGENTS; at N = 10 (whose compiles take minutes) CDC's and the
+# uniform weights' only, which the share needs.
+BREAKDOWN_AGENTS = 4
+ROUND_VARIANTS = {
+    "CDC": {},
+    "CDC, uniform weights": {"aggregation": "mean"},  # no heat kernel, and no phi_s (its edges unused)
+    "CDC, no communication": {"aggregation": "none"},  # no pair networks either: phi_pi and the LSTM critic
+    "CDC, MLP critic": {"cdc_critic": "mlp"},  # MADDPG's critics in place of the LSTM
+    "MADDPG": {},
+}
+
+
+def work_table(work: dict) -> list[str]:
+    """Where CDC's round goes, in operations (XLA's count) and time, and the floor that the
+    operations alone put under one thesis-schedule run at the rate this machine reached."""
+    lines = [
+        "",
+        "## Where the update round's time goes",
+        "",
+        "XLA's count of floating-point operations in one compiled update round (its cost analysis), the round's time"
+        " (best of 20), and the rate the two give.",
+        "",
+        "| agents | round | GFLOP | ms | GFLOP/s |",
+        "|---:|---|---:|---:|---:|",
+    ]
+    for (n, variant), (seconds, flops) in work.items():
+        lines.append(f"| {n} | {variant} | {flops / 1e9:.2f} | {seconds * 1e3:,.1f} | {flops / 1e9 / seconds:.1f} |")
+    seconds, flops = work[4, "CDC"]
+    rounds = 25_000
+    lines += [
+        "",
+        f"A thesis-schedule run on Formation with 4 agents has {rounds:,} update rounds: {rounds * flops / 1e12:.0f} TFLOP,"
+        f" {rounds * seconds / 60:.1f} minutes at the {flops / 1e9 / seconds:.1f} GFLOP/s measured above, before"
+        " collection and evaluation.",
+    ]
+    return lines
 
 
 def random_graphs(n_agents: int) -> jax.Array:
@@ -173,14 +220,19 @@ def main() -> None:
         f" period of {args.frames:,} frames after the warm-up, compilation excluded, best of 2.",
         "",
         "| agents | MADDPG (frames/s) | CDC (frames/s) | CDC / MADDPG | CDC update round (ms)"
-        " | same round, uniform weights (ms) | heat kernel's share |",
+        " | same round, uniform weights (ms) | heat kernel and phi_s's share |",
         "|---:|---:|---:|---:|---:|---:|---:|",
     ]
+    work = {}  # (n, variant) -> (seconds, flops) of one update round
     for n in (4, 10):
         maddpg = frames_per_second(config("maddpg", n, args.frames))
         cdc = frames_per_second(config("cdc", n, args.frames))
-        with_kernel = update_round_seconds(config("cdc", n, args.frames))
-        uniform = update_round_seconds(config("cdc", n, args.frames, aggregation="mean"))
+        for variant, changes in ROUND_VARIANTS.items():
+            if n != BREAKDOWN_AGENTS and variant not in ("CDC", "CDC, uniform weights"):
+                continue
+            algo = "maddpg" if variant == "MADDPG" else "cdc"
+            work[n, variant] = update_round(config(algo, n, args.frames, **changes))
+        with_kernel, uniform = work[n, "CDC"][0], work[n, "CDC, uniform weights"][0]
         share = 1 - uniform / with_kernel
         lines.append(
             f"| {n} | {maddpg:,.0f} | {cdc:,.0f} | {cdc / maddpg:.2f} | {with_kernel * 1e3:,.1f} | {uniform * 1e3:,.1f} |"
@@ -193,8 +245,10 @@ def main() -> None:
         "",
         f"At {rate_at_4:,.0f} frames/s one thesis-schedule CDC run on Formation with 4 agents (2.5 million frames) would"
         f" take about {2_500_000 / rate_at_4 / 60:.0f} minutes here (extrapolated from the period above, not run;"
-        f" `--full-run` runs it), against the target of 10 minutes; the heat kernel is {share_at_4:.0%} of an update round.",
+        f" `--full-run` runs it), against the target of 10 minutes; the heat kernel with the edge network phi_s is"
+        f" {share_at_4:.0%} of an update round.",
     ]
+    lines += work_table(work)
     lines += ["", "## The heat kernel's routes", ""]
     with jax.enable_x64(False):
         lines += grid_table(4)
