@@ -45,6 +45,8 @@ from common import best_time, frames_per_second, machine, versions, write_result
 
 DEFAULT_OUT = Path(__file__).parent / "results" / "cdc.md"
 GRID_STEP, GRID_POINTS, THRESHOLD, BATCH = 0.05, 300, 0.05, 1024
+THESIS_FRAMES = 2_500_000  # one thesis-schedule run on Formation: 50,000 episodes of 50 steps
+THESIS_ROUNDS = THESIS_FRAMES // 100  # one update round per 100 frames
 
 
 def config(algo: str, n_agents: int, frames: int, **changes) -> TrainConfig:
@@ -103,11 +105,11 @@ def work_table(work: dict) -> list[str]:
     ]
     for (n, variant), (seconds, flops) in work.items():
         lines.append(f"| {n} | {variant} | {flops / 1e9:.2f} | {seconds * 1e3:,.1f} | {flops / 1e9 / seconds:.1f} |")
-    seconds, flops = work[4, "CDC"]
-    rounds = 25_000
+    seconds, flops = work[BREAKDOWN_AGENTS, "CDC"]
+    rounds = THESIS_ROUNDS
     lines += [
         "",
-        f"A thesis-schedule run on Formation with 4 agents has {rounds:,} update rounds: {rounds * flops / 1e12:.0f} TFLOP,"
+        f"A thesis-schedule run on Formation with {BREAKDOWN_AGENTS} agents has {rounds:,} update rounds: {rounds * flops / 1e12:.0f} TFLOP,"
         f" {rounds * seconds / 60:.1f} minutes at the {flops / 1e9 / seconds:.1f} GFLOP/s measured above, before"
         " collection and evaluation.",
     ]
@@ -244,7 +246,7 @@ def main() -> None:
     lines += [
         "",
         f"At {rate_at_4:,.0f} frames/s one thesis-schedule CDC run on Formation with 4 agents (2.5 million frames) would"
-        f" take about {2_500_000 / rate_at_4 / 60:.0f} minutes here (extrapolated from the period above, not run;"
+        f" take about {THESIS_FRAMES / rate_at_4 / 60:.0f} minutes here (extrapolated from the period above, not run;"
         f" `--full-run` runs it), against the target of 10 minutes; the heat kernel with the edge network phi_s is"
         f" {share_at_4:.0%} of an update round.",
     ]
@@ -257,7 +259,7 @@ def main() -> None:
             env="formation_control",
             algo="cdc",
             n_agents=4,
-            total_steps=2_500_000,
+            total_steps=THESIS_FRAMES,
             learning_starts=50_000,
             eval_every=50_000,
             eval_episodes=10,
