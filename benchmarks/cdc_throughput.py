@@ -46,7 +46,7 @@ from common import best_time, frames_per_second, machine, versions, write_result
 DEFAULT_OUT = Path(__file__).parent / "results" / "cdc.md"
 GRID_STEP, GRID_POINTS, THRESHOLD, BATCH = 0.05, 300, 0.05, 1024
 THESIS_FRAMES = 2_500_000  # one thesis-schedule run on Formation: 50,000 episodes of 50 steps
-THESIS_ROUNDS = THESIS_FRAMES // 100  # one update round per 100 frames
+THESIS_ROUNDS = THESIS_FRAMES // TrainConfig.update_every  # section 4.3.2: one update round per 100 frames
 
 
 def config(algo: str, n_agents: int, frames: int, **changes) -> TrainConfig:
@@ -106,11 +106,10 @@ def work_table(work: dict) -> list[str]:
     for (n, variant), (seconds, flops) in work.items():
         lines.append(f"| {n} | {variant} | {flops / 1e9:.2f} | {seconds * 1e3:,.1f} | {flops / 1e9 / seconds:.1f} |")
     seconds, flops = work[BREAKDOWN_AGENTS, "CDC"]
-    rounds = THESIS_ROUNDS
     lines += [
         "",
-        f"A thesis-schedule run on Formation with {BREAKDOWN_AGENTS} agents has {rounds:,} update rounds: {rounds * flops / 1e12:.0f} TFLOP,"
-        f" {rounds * seconds / 60:.1f} minutes at the {flops / 1e9 / seconds:.1f} GFLOP/s measured above, before"
+        f"A thesis-schedule run on Formation with {BREAKDOWN_AGENTS} agents has {THESIS_ROUNDS:,} update rounds:"
+        f" {THESIS_ROUNDS * flops / 1e12:.0f} TFLOP, {THESIS_ROUNDS * seconds / 60:.1f} minutes at the {flops / 1e9 / seconds:.1f} GFLOP/s measured above, before"
         " collection and evaluation.",
     ]
     return lines
@@ -273,8 +272,9 @@ def main() -> None:
             "",
             "## One thesis-schedule run",
             "",
-            f"CDC on Formation Control with 4 agents, 50,000 episodes of 50 steps (2,500,000 frames, 24,500 update rounds"
-            f" after a warm-up of 50,000 frames), minibatches of 1,024, evaluated every 50,000 frames (10 episodes):"
+            f"CDC on Formation Control with 4 agents, 50,000 episodes of 50 steps ({cfg.total_steps:,} frames,"
+            f" {(cfg.total_steps - cfg.learning_starts) // cfg.update_every:,} update rounds after a warm-up of"
+            f" {cfg.learning_starts:,} frames), minibatches of 1,024, evaluated every 50,000 frames (10 episodes):"
             f" {seconds / 60:.1f} minutes, compilation included (target: under 10; the thesis: about 8.3 hours on a"
             f" GTX TITAN X). Last evaluation return: {float(metrics['eval_return'][-1]):.2f}.",
         ]
