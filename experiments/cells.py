@@ -179,8 +179,11 @@ def table_cells(rows: Sequence[Any], columns: Sequence[Any], cell: Callable[[Any
     """row -> column -> record of a results table, every row kept without its missing cells:
     `cell(row, column)` is the record (trained first where the command's options choose it)
     or None. The chapters' tables show every cell trained at the budget this way, so that a
-    run on a subset adds to the results rather than replacing them."""
+    run on a subset adds to the results rather than replacing them. A cell missing at the
+    first look is looked for again after the others are trained: another process training
+    beside this one may have finished it meanwhile, and the table must not leave it out."""
     found = {row: {column: cell(row, column) for column in columns} for row in rows}
+    found = {row: {c: r if r is not None else cell(row, c) for c, r in got.items()} for row, got in found.items()}
     return {row: {column: record for column, record in got.items() if record is not None} for row, got in found.items()}
 
 

@@ -43,3 +43,17 @@ def test_a_partly_trained_cell_of_another_config_is_refused(tmp_path):
     (work / "config.json").write_text(json.dumps(config_to_json(SMOKE.replace(batch_size=8))))
     with pytest.raises(ValueError, match="holds a partly trained cell of another config; delete it to train this one"):
         cells.run_cell(tmp_path, "cell", SMOKE)
+
+
+def test_a_table_shows_a_cell_another_process_finished_while_this_one_trained():
+    # Row "a" is trained by another process, which finishes it while this one trains row "b".
+    finished = set()
+
+    def cell(row, column):
+        if row == "b":
+            finished.add("a")  # the other process's record lands during this training
+            return {"name": "b"}
+        return {"name": "a"} if "a" in finished else None
+
+    assert cells.table_cells(["a", "b"], ["x"], cell) == {"a": {"x": {"name": "a"}}, "b": {"x": {"name": "b"}}}
+    assert cells.table_cells(["c"], ["x"], lambda row, column: None) == {"c": {}}
