@@ -4,23 +4,25 @@ the final model and of the best model by training reward, and keep the results.
 
 A cell's results live in `<results>/cells/<name>.json` (the config, the evaluation of every
 metric per seed and pooled for the final model and, under "best", for the best model, the
-learning curves, the wall time), `<name>.actor.msgpack` (the final actors of every seed) and
-`<name>.best.msgpack` (the best model's actors: those of the evaluation period whose
-exploration episodes had the highest mean return, `TrainState.best_actor`; thesis section
-4.4.1). Chapter 3's tables read the final model, chapter 4's the best. Each file is written
-to a temporary one and renamed, the record last, and a cell whose record exists is not run
-again. A cell trains as a run of `marljax.run` in `<results>/cells/.training/<name>/`, with
-a checkpoint after every evaluation period: a cell stopped mid-way (a kill, the end of a
-session) resumes from its last checkpoint when its command runs again, and ends as it
-would have uninterrupted; the folder is deleted once the record is written. Records written
-before the best model was kept (chapter 3's committed ones) have no "best" and no best
-actors; the final model's fields read as before.
+learning curves, the wall time and the conditions it was measured under),
+`<name>.actor.msgpack` (the final actors of every seed) and `<name>.best.msgpack` (the best
+model's actors: those of the evaluation period whose exploration episodes had the highest
+mean return, `TrainState.best_actor`; thesis section 4.4.1). Chapter 3's tables read the
+final model, chapter 4's the best. Each file is written to a temporary one and renamed, the
+record last, and a cell whose record exists is not run again. A cell trains as a run of
+`marljax.run` in `<results>/cells/.training/<name>/`, with a checkpoint after every
+evaluation period: a cell stopped mid-way (a kill, the end of a session) resumes from its
+last checkpoint when its command runs again, and ends as it would have uninterrupted; the
+folder is deleted once the record is written. Records written before the best model was kept
+(chapter 3's committed ones) have no "best" and no best actors; the final model's fields
+read as before.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -87,7 +89,8 @@ def run_cell(
     seeds = config_seeds(config)
     log(f"{name}: training {config.algo} on {config.env} ({config.n_agents} agents), seeds {seeds}")
     work = results_dir / "cells" / TRAINING / name
-    states, metrics, seconds = train_cell(work, name, config, log)
+    states, metrics, usage = train_cell(work, name, config, log)
+    seconds = usage.pop("seconds")
     final = evaluation_record(trainer.env, evaluate_seeds(trainer, states.actor))
     best = evaluation_record(trainer.env, evaluate_seeds(trainer, states.best_actor))
     best_return = np.asarray(states.best_return, dtype=float)
@@ -108,6 +111,7 @@ def run_cell(
         "seconds": seconds,  # compilation included
         "frames_per_second": config.total_steps * config.seeds / seconds,
         "machine": report.machine(),
+        "run_conditions": usage,  # what else the machine was doing: the wall time depends on it
     }
     for model, actors in (("final", states.actor), ("best", states.best_actor)):
         path = results_dir / "cells" / f"{name}.{ACTOR_FILES[model]}.msgpack"
@@ -122,30 +126,54 @@ def run_cell(
     return record
 
 
-def train_cell(work: Path, name: str, config: TrainConfig, log=print) -> tuple[Any, dict[str, np.ndarray], float]:
+def train_cell(work: Path, name: str, config: TrainConfig, log=print) -> tuple[Any, dict[str, np.ndarray], dict]:
     """Trains a cell in its run folder `work` (`marljax.run`: a checkpoint after every
     evaluation period), resuming from the last checkpoint where an earlier process stopped.
     Returns the final train state (every seed), the per-period metrics `[seeds, periods]` of
-    `CURVES`, and the wall time of the training (compilation included) summed over the
-    processes that trained it, as far as each got through its last period."""
+    `CURVES`, and what the training used, summed over the processes that trained it as far as
+    each got through its last period (`run_usage`)."""
     if (work / "config.json").exists() and load_config(work) != config:
         raise ValueError(f"{work} holds a partly trained cell of another config; delete it to train this one")
     elapsed = work / "seconds.json"
-    before = json.loads(elapsed.read_text())["seconds"] if elapsed.exists() else 0.0
-    start = time.perf_counter()
+    before = json.loads(elapsed.read_text()) if elapsed.exists() else {"seconds": 0.0, "cpu_seconds": 0.0}
+    start = time.perf_counter(), time.process_time()
+    load_averages = before.get("load_averages", [])
+
+    def usage() -> dict:
+        spent = {"seconds": before["seconds"] + time.perf_counter() - start[0], "load_averages": load_averages}
+        if "cpu_seconds" in before:  # absent where an earlier process predates the field
+            spent["cpu_seconds"] = before["cpu_seconds"] + time.process_time() - start[1]
+        return spent
 
     def on_period(done: int, total: int, metrics: dict) -> None:
-        seconds = before + time.perf_counter() - start
-        report.write_atomically(elapsed, json.dumps({"seconds": seconds}))
-        log(f"{name}: period {done} of {total} ({seconds:.0f} s)")
+        load_averages.append(os.getloadavg()[0])
+        spent = usage()
+        report.write_atomically(elapsed, json.dumps(spent))
+        log(f"{name}: period {done} of {total} ({spent['seconds']:.0f} s)")
 
     try:
         result = run(config, work, on_period=on_period, finish=False)
     except TrainingDiverged as error:  # resuming would diverge again from the same checkpoint
         raise TrainingDiverged(f"{name}: {error}. To train the cell again from the start, delete {work}") from None
-    seconds = before + time.perf_counter() - start
     curves = {metric: np.array([period[metric] for period in result.history]).T for metric in CURVES}
-    return result.state, curves, seconds
+    return result.state, curves, run_usage(usage())
+
+
+def run_usage(spent: dict) -> dict:
+    """The wall time of a training (compilation included) and the conditions it ran under, for
+    its record: the cores it kept busy on average (process CPU time over wall time; None where
+    an earlier process of a resumed cell did not count it), the machine's mean one-minute load
+    average at the ends of its evaluation periods (the cell itself included: above the cores
+    it used, something else was running beside it), and the niceness of the process that
+    finished it (other processes were running at the niceness they were started with)."""
+    loads = spent["load_averages"]
+    cpu = spent.get("cpu_seconds")
+    return {
+        "seconds": spent["seconds"],
+        "cores_used": None if cpu is None else round(cpu / spent["seconds"], 2),
+        "load_average": round(float(np.mean(loads)), 2) if loads else None,
+        "niceness": os.nice(0),
+    }
 
 
 def load_actors(results_dir: Path, record: dict, model: Model = "final") -> tuple[TrainConfig, Any]:

@@ -23,6 +23,18 @@ def test_a_stopped_cell_resumes_from_its_last_checkpoint(tmp_path):
     assert resumed["curve"] == straight["curve"] and len(resumed["curve"]["eval_return"][0]) == 2
     assert resumed["metrics"] == straight["metrics"] and resumed["best"] == straight["best"]
     assert not work.exists() and (tmp_path / "cells" / "cell.best.msgpack").exists()  # checkpoints gone, actors kept
+    conditions = resumed["run_conditions"]  # counted over both processes
+    assert conditions["cores_used"] > 0 and conditions["load_average"] > 0 and set(conditions) == {"cores_used", "load_average", "niceness"}
+
+
+def test_a_record_says_what_its_training_used():
+    spent = {"seconds": 200.0, "cpu_seconds": 300.0, "load_averages": [1.5, 2.5]}
+    usage = cells.run_usage(spent)
+    assert usage["seconds"] == 200.0 and usage["cores_used"] == 1.5 and usage["load_average"] == 2.0
+    assert isinstance(usage["niceness"], int)
+    # A resumed cell whose first process did not count CPU time, with no period finished since:
+    assert cells.run_usage({"seconds": 5.0, "load_averages": []})["cores_used"] is None
+    assert cells.run_usage({"seconds": 5.0, "load_averages": []})["load_average"] is None
 
 
 def test_a_diverged_cell_says_how_to_start_it_again(tmp_path, monkeypatch):
