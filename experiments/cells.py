@@ -165,7 +165,7 @@ def run_usage(spent: dict) -> dict:
     an earlier process of a resumed cell did not count it), the machine's mean one-minute load
     average at the ends of its evaluation periods (the cell itself included: above the cores
     it used, something else was running beside it), and the niceness of the process that
-    finished it (other processes were running at the niceness they were started with)."""
+    finished it (a resumed cell's earlier processes may have run at another)."""
     loads = spent["load_averages"]
     cpu = spent.get("cpu_seconds")
     return {
