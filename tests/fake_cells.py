@@ -12,7 +12,7 @@ VALUE = 7.25  # "7.25 ± 0.00" in a table
 
 
 def record(name: str) -> dict:
-    summary = {metric: {"mean": VALUE, "std": 0.0} for metric in METRICS}
+    summary = {metric: {"mean": VALUE, "std": 0.0, "per_seed_mean": [VALUE]} for metric in METRICS}
     curve = {"episodes": [1.0], "seed_episodes": [[1.0]], "eval_return": [[VALUE]], "train_return": [[VALUE]]}
     return {
         "name": name,

@@ -71,6 +71,8 @@ def test_table_4_1_reports_the_best_model_beside_the_thesis(results):
     assert "| IS | — (-18.72 ± 3.43) |" in table
     final = record["metrics"]["return"]
     assert f"| Formation Control N = 4 | DDPG | {best(record, 'return')} | {final['mean']:.2f} ± {final['std']:.2f} |" in table
+    ranking = table.split("## Rankings by reward")[1].split("## Best and final models")[0]
+    assert ranking.count("### ") == 1 and "| DDPG |" in ranking and "| CDC |" in ranking  # the trained setting's two
 
 
 @pytest.mark.slow  # the smoke cells of every command (about 2 minutes): make test-slow
@@ -204,6 +206,16 @@ def test_cdc_s_variants_are_valid_settings():
     for _, changes in [*chapter4.ABLATIONS.values(), *((None, c) for c in chapter4.THRESHOLDS.values())]:
         derive(config.replace(**changes))
     assert config.cdc.heat_threshold == thesis.DEFAULT_THRESHOLD
+
+
+def test_the_ranking_tells_apart_only_what_the_seeds_do():
+    seed_means = {"A": [-1.0, -2.0], "B": [-2.5, -1.5], "C": [-3.0, -2.2]}  # A tied with B, above C; B tied with C
+    table = analysis.ranking_table(seed_means, {"A": -9.0, "C": -1.0, "D": -5.0})
+    rows = [[cell.strip() for cell in line.strip("|").split("|")] for line in table.splitlines()[2:]]
+    assert [row[1] for row in rows] == ["A", "B", "C"]  # by mean: -1.5, -2.0, -2.6
+    assert rows[0][2:] == ["-1.50", "-2.00, -1.00", "C", "—", "3 of 3"]
+    assert rows[1][4:] == ["—", "—", "—"]  # tied with both; not among the thesis's
+    assert rows[2][4:] == ["—", "A", "1 of 3"]
 
 
 def test_ddpg_roles_keep_the_leaders_and_cycle_the_members():

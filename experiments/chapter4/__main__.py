@@ -211,8 +211,29 @@ class Experiment:
                     " # collisions twice ours (a colliding pair counted once per agent).\n"
                 )
             text += "\n"
+        text += self.rankings(shown)
         text += self.final_models(shown)
         self.write("table_4_1.md", text)
+
+    def rankings(self, shown: dict[tuple[str, int], dict[str, dict]]) -> str:
+        """Each setting's algorithms by the best models' reward, with the pairs that five seeds
+        tell apart and the thesis's rank beside ours (`analysis.ranking_table`)."""
+        names = thesis.ALGORITHM_LABELS
+        text = (
+            "## Rankings by reward\n\n"
+            "The best models of each setting by mean reward. A is above B beyond the spread between seeds"
+            " when A's lowest seed mean is above B's highest; the others are tied with it. The thesis's rank"
+            " is among the nine it ran there.\n\n"
+        )
+        for setting, records in shown.items():
+            if not records:
+                continue
+            seed_means = {
+                names[a]: cells.model_record(r, "best")["metrics"]["return"]["per_seed_mean"] for a, r in records.items()
+            }
+            theirs = {names[a]: row["return"][0] for a, row in thesis.TABLE_4_1[setting].items()}
+            text += f"### {label(setting)}\n\n" + analysis.ranking_table(seed_means, theirs) + "\n"
+        return text
 
     def final_models(self, shown: dict[tuple[str, int], dict[str, dict]]) -> str:
         """The final models' reward beside the best ones' (chapter 3's protocol against chapter 4's)."""

@@ -51,6 +51,33 @@ def comparison_table(
     return "\n".join(lines) + "\n"
 
 
+def ranking_table(seed_means: Mapping[str, Sequence[float]], thesis_means: Mapping[str, float]) -> str:
+    """The algorithms of one setting by mean reward, highest first, with what five seeds can
+    tell apart: A is above B *beyond the spread between seeds* when A's lowest seed mean is
+    above B's highest; the others of the setting are tied with A (their seed means overlap).
+
+    ``seed_means[label]`` holds each seed's mean reward over its test episodes (equal counts, so
+    their mean is the table's); ``thesis_means[label]`` the thesis's mean reward for every
+    algorithm it ran there, ours or not, which gives the thesis's rank ("k of n").
+    """
+    order = sorted(seed_means, key=lambda a: -float(np.mean(seed_means[a])))
+    thesis_order = sorted(thesis_means, key=lambda a: -thesis_means[a])
+    low = {a: min(seed_means[a]) for a in order}
+    high = {a: max(seed_means[a]) for a in order}
+    lines = [
+        "| # | Algorithm | Reward | seed means (lowest, highest) | above beyond the seeds' spread | below beyond it | the thesis's # |",
+        "|---:|---|---:|---:|---|---|---:|",
+    ]
+    for rank, a in enumerate(order, 1):
+        above = ", ".join(b for b in order if high[b] < low[a]) or "—"
+        below = ", ".join(b for b in order if low[b] > high[a]) or "—"
+        theirs = f"{thesis_order.index(a) + 1} of {len(thesis_order)}" if a in thesis_means else "—"
+        lines.append(
+            f"| {rank} | {a} | {np.mean(seed_means[a]):.2f} | {low[a]:.2f}, {high[a]:.2f} | {above} | {below} | {theirs} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 # --- Learning curves (figures 4.4, 4.5, 4.10) -------------------------------------------------
 def learning_curves(
     path: str | Path,
