@@ -11,7 +11,8 @@
   with the reduced budget's networks, minibatches and buffers, 3 seeds (the thesis's): at
   the reduced budget none of the coordination tasks is solved, and a probe with these
   networks at the thesis's episodes showed most of that gap was the budget, at minutes per
-  cell here (Waterworld about an hour). 60 evaluations: one every 1,000 episodes.
+  cell here (Waterworld's many hours: README). 60 evaluations, one every 998 episodes after the
+  warm-up (a period is whole update rounds): 59,980 episodes in all.
 - `thesis`: section 3.4.2: 60,000 episodes of 100 steps (Waterworld 20,000 of 1,000), the
   thesis's networks (`TrainConfig`'s defaults), minibatches of 1,024, 3 seeds.
 
