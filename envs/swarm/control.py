@@ -353,7 +353,7 @@ class PackControl(SwarmControl):
     distance (the episode mean of the farthest distance, our `distance`) and R the
     return over 50 steps, a method without catches has per-step reward / D = -R / (50 D):
     DDPG 1.28, MADDPG 1.59, MAAC 1.52, ST-MARL 1.70, When2Com 1.64 at N = 4; DDPG 1.22,
-    MADDPG 1.82, MAAC 1.91, ST-MARL 1.75 at N = 8. Shaping by -max gives exactly 1, by
+    MADDPG 1.82, MAAC 1.83, ST-MARL 1.75 at N = 8. Shaping by -max gives exactly 1, by
     -mean at most 1; -(max + mean) gives 1 + mean / max, which lies in [1 + 1/N, 2]
     ([1.25, 2] for N = 4, [1.125, 2] for N = 8): every row fits, and the lowest ratios
     are DDPG's, whose agents scatter (one far straggler, mean / max small). The shaping
