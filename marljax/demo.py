@@ -54,6 +54,8 @@ class DemoConfig:
 
 def run(config: DemoConfig) -> None:
     """Raises ValueError, saying what is allowed, for a bad setting."""
+    if not config.env:
+        raise ValueError(f"choose at least one environment: 'all' or some of {', '.join(envs.names())}")
     names = envs.names() if "all" in config.env else config.env
     for value, name in ((config.n_envs, "n_envs"), (config.n_steps, "n_steps"), (config.n_episodes, "n_episodes")):
         if value < 1:

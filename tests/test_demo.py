@@ -31,6 +31,7 @@ def test_demo_writes_both_policies_metrics(tmp_path):
         (["--n-steps", "0"], "n_steps must be >= 1, got 0"),
         (["--n-episodes", "-1"], "n_episodes must be >= 1, got -1"),
         (["--env", "cn", "--preset", "scalable"], "no chosen environment has the preset 'scalable'"),
+        (["--env"], "choose at least one environment: 'all' or some of cn, po_cn"),
     ],
 )
 def test_demo_refuses_bad_settings(args, message):
