@@ -115,7 +115,8 @@ def save_panels(figure: Any, axes: np.ndarray, n_panels: int, path: str | Path, 
     for ax in axes.flat[n_panels:]:
         ax.axis("off")
     figure.suptitle(title, fontsize=11)
-    figure.tight_layout()
+    # The panels' titles stay below the figure's: a fixed 0.45 inch band, whatever the height.
+    figure.tight_layout(rect=(0, 0, 1, 1 - 0.45 / figure.get_figheight()))
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return Path(path)
@@ -219,11 +220,7 @@ def graph_figure(path: str | Path, rows: Mapping[str, dict], title: str) -> Path
         axes_row[0].set_ylabel(label, fontsize=9)
         for ax in axes_row[len(row["steps"]) :]:
             ax.axis("off")
-    figure.suptitle(title, fontsize=10)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return Path(path)
+    return save_panels(figure, axes, axes.size, path, title)
 
 
 def eigenvector_centrality(weights: np.ndarray) -> np.ndarray:
@@ -262,8 +259,5 @@ def averaged_graph_figure(path: str | Path, rows: Mapping[str, np.ndarray], titl
         heat_ax.set_xticks(range(len(weights)))
         heat_ax.set_yticks(range(len(weights)))
         figure.colorbar(image, ax=heat_ax, fraction=0.046)
-    figure.suptitle(title, fontsize=10)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_panels(figure, axes, axes.size, path, title)
     return centralities
