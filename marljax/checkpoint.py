@@ -30,9 +30,24 @@ def _savable(tree: Any) -> Any:
     return jax.tree.map(lambda x: jax.random.key_data(x) if _is_key(x) else x, tree)
 
 
+def _abstract(x: Any) -> jax.ShapeDtypeStruct:
+    """The shape, dtype and placement orbax reads a leaf into (a key as its raw data), from an
+    array or from an abstract one (`jax.eval_shape`), so that restoring needs no state in memory."""
+    if _is_key(x):
+        data = jax.eval_shape(jax.random.key_data, x)
+        return jax.ShapeDtypeStruct(data.shape, data.dtype, sharding=x.sharding)
+    return ocp.utils.to_shape_dtype_struct(x)
+
+
 def _restored(tree: Any, like: Any) -> Any:
     def rewrap(x, ref):
-        return jax.random.wrap_key_data(x, impl=jax.random.key_impl(ref)) if _is_key(ref) else x
+        if not _is_key(ref):
+            return x
+        # An abstract key has no implementation to ask; the default one must give its dtype.
+        key = jax.random.wrap_key_data(x, impl=jax.random.key_impl(ref) if isinstance(ref, jax.Array) else None)
+        if key.dtype != ref.dtype:
+            raise ValueError(f"the checkpoint's keys are read as {key.dtype}, the state's are {ref.dtype}")
+        return key
 
     return jax.tree.map(rewrap, tree, like)
 
@@ -73,11 +88,12 @@ class Checkpointer:
         self.manager.save(step, args=ocp.args.StandardSave(_savable(state)))
 
     def restore(self, like: Any, step: int | None = None) -> tuple[Any, int]:
-        """The state at `step` (default: the latest), shaped and placed like `like`."""
+        """The state at `step` (default: the latest), shaped and placed like `like`: a state
+        or its `jax.eval_shape`, which spares a second copy of the buffers while reading."""
         step = self.latest_step() if step is None else step
         if step is None:
             raise ValueError(f"no checkpoint in {self.directory}")
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _savable(like))
+        abstract = jax.tree.map(_abstract, like)
         _drop_late_reads(sys.unraisablehook)  # should this restore fail
         verbosity = absl_logging.get_verbosity()
         absl_logging.set_verbosity(absl_logging.FATAL)  # orbax logs what the error below says

@@ -11,8 +11,15 @@
 Seeds run as one vmapped program, their axis sharded over the devices. Each chunk is
 one evaluation period, jitted once with the state donated; after each the metrics are
 checked (a NaN stops the run, naming the period and the seeds, before anything is
-saved, so the last good checkpoint stays) and a checkpoint is written. A run started
-again with the same config resumes from its latest checkpoint and ends exactly as an
+saved, so the last good checkpoint stays) and a checkpoint is written. On an accelerator
+orbax copies the state to host RAM and training goes on while it writes; on a CPU the
+next period waits for the write, because the state lives in host RAM already and, donated
+while orbax still reads it, would be copied whole (measured: a 2 GB state's three
+periods peaked at 4.0 GiB resident and took 25.9 s against 2.2 GiB and 9.5 s waiting, once,
+on the project's AMD EPYC beside two training runs).
+A resumed run reads its checkpoint into the state's shapes (`jax.eval_shape`) rather
+than beside a freshly built state, so resuming does not hold the buffers twice either.
+A run started again with the same config resumes from its latest checkpoint and ends exactly as an
 uninterrupted one (tested with SIGKILL and with Ctrl-C, which stops cleanly after
 finishing the checkpoint being written). A run holds its folder (`flock` on `.lock`,
 dropped by the kernel when the process ends, so a kill leaves no stale lock): a second
@@ -182,9 +189,11 @@ def run(
         init, advance = _compiled(trainer, config.seeds)
         keys = jax.device_put(config_keys(config), seed_sharding(config.seeds))
         checkpointer = Checkpointer(run_dir / "checkpoints")
-        state = init(keys)
         if checkpointer.latest_step() is not None:
-            state, done = checkpointer.restore(state)
+            state, done = checkpointer.restore(jax.eval_shape(init, keys))
+        else:
+            state = init(keys)
+        write_behind = jax.devices()[0].platform != "cpu"  # see the module's docstring
         history = read_history(run_dir, done)
         seeds = config_seeds(config)
         logger = open_loggers(loggers, run_dir, config, history)
@@ -206,9 +215,11 @@ def run(
             done += 1
             record = {"period": done, **{name: value.tolist() for name, value in metrics.items()}}
             history.append(record)
-            with _deferred_interrupt():  # the log line and the checkpoint's start, whole
+            with _deferred_interrupt():  # the log line and the checkpoint's start (on a CPU, its write), whole
                 _append_line(run_dir / "metrics.jsonl", record)
                 checkpointer.save(done, state)
+                if not write_behind:
+                    checkpointer.wait()
             logger.write(record)
             if on_period is not None:
                 on_period(done, total, metrics)

@@ -207,20 +207,16 @@ def buffer_bytes(config: TrainConfig, example: Any) -> int:
 
 def check_memory(config: TrainConfig, needed: int, checkpointed: bool = False) -> None:
     """Refuses a config whose replay buffers (`needed` bytes) do not fit in the memory
-    available now. A checkpointed run (`marljax.run`) copies the whole state into host RAM
-    after each period and trains on while orbax writes it (an asynchronous save), so its
-    host RAM must hold a second copy of the buffers: on a CPU, twice the buffers in all."""
+    available now. A checkpointed run (`marljax.run`) on an accelerator copies the whole
+    state into host RAM after each period and trains on while orbax writes it, so the host
+    must hold the buffers too; on a CPU the run waits for each write instead, and the
+    buffers need room once."""
     what = (
         f"the replay buffers need {needed / 2**30:,.1f} GiB (buffer_size {config.buffer_size:,} x"
         f" {needed // (config.buffer_size * config.seeds):,} bytes per transition x {config.seeds} seed(s))"
     )
     advice = "lower buffer_size or seeds"
     available, where = available_memory(config.seeds)
-    if checkpointed and where == HOST and 2 * needed > available:
-        raise ValueError(
-            f"{what} and the checkpoint's copy of them as much again ({2 * needed / 2**30:,.1f} GiB in all), but"
-            f" {where} has {available / 2**30:,.1f} GiB available; {advice}"
-        )
     if needed > available:
         raise ValueError(f"{what}, but {where} has {available / 2**30:,.1f} GiB available; {advice}")
     if checkpointed and where != HOST and needed > host_memory():

@@ -62,33 +62,31 @@ def test_a_buffer_larger_than_memory_is_refused(tiny, tmp_path, memory):
         make_train(dataclasses.replace(tiny, buffer_size=2_000_000_000))
 
 
-@pytest.mark.parametrize(
-    ("where", "host", "message"),
-    [  # 10.1 GiB of buffers (45 million transitions of 241 bytes)
-        (
-            train_module.HOST,
-            16,
-            r"and the checkpoint's copy of them as much again \(20\.2 GiB in all\), but this machine's RAM has 16\.0",
-        ),
-        (
-            "1 H100 device(s)",
-            8,
-            r"on 1 H100 device\(s\), and the checkpoint's copy of them as much of this machine's RAM, which has 8\.0",
-        ),
-    ],
-)
-def test_a_checkpointed_run_needs_host_memory_for_the_buffers_copy(tiny, tmp_path, monkeypatch, where, host, message):
-    """orbax copies the state into host RAM after each period while training goes on: the
-    buffers must fit twice on a CPU, and once in the host beside an accelerator's."""
-    monkeypatch.setattr(train_module, "available_memory", lambda n_seeds: (16 * 2**30, where))
-    monkeypatch.setattr(train_module, "host_memory", lambda: host * 2**30)
-    config = dataclasses.replace(tiny, buffer_size=45_000_000)
-    needed = make_trainer(config).learner.buffer_bytes  # fits once in 16 GiB: built, nothing refused
-    assert needed == 45_000_000 * 241
+def test_a_checkpointed_run_on_an_accelerator_needs_host_memory_for_the_buffers_copy(tiny, tmp_path, monkeypatch):
+    """orbax copies the state into host RAM after each period while an accelerator trains
+    on: the buffers must fit in the host too."""
+    monkeypatch.setattr(train_module, "available_memory", lambda n_seeds: (16 * 2**30, "1 H100 device(s)"))
+    monkeypatch.setattr(train_module, "host_memory", lambda: 8 * 2**30)
+    config = dataclasses.replace(tiny, buffer_size=45_000_000)  # 10.1 GiB: 45 million transitions of 241 bytes
+    assert make_trainer(config).learner.buffer_bytes == 45_000_000 * 241  # fits the device: built, nothing refused
     monkeypatch.setattr(run_module, "_compiled", lambda *args: pytest.fail("compiled before the memory was checked"))
+    message = r"on 1 H100 device\(s\), and the checkpoint's copy of them as much of this machine's RAM, which has 8\.0"
     with pytest.raises(ValueError, match=message):
         run(config, tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_a_checkpointed_run_on_a_cpu_needs_room_for_the_buffers_once(tiny, tmp_path, monkeypatch):
+    """On a CPU each period waits for its checkpoint's write, so buffers that fit once are
+    accepted (the 10.1 GiB of 16: the run gets as far as compiling)."""
+    monkeypatch.setattr(train_module, "available_memory", lambda n_seeds: (16 * 2**30, train_module.HOST))
+
+    def compiled(*args):
+        raise RuntimeError("compiling")
+
+    monkeypatch.setattr(run_module, "_compiled", compiled)
+    with pytest.raises(RuntimeError, match="compiling"):
+        run(dataclasses.replace(tiny, buffer_size=45_000_000), tmp_path / "run")
 
 
 def test_available_memory_is_the_machines():

@@ -16,6 +16,7 @@ import pytest
 import tyro
 
 from marljax import cli
+from marljax import run as run_module
 from marljax.checkpoint import Checkpointer
 from marljax.run import TrainingDiverged, run
 
@@ -53,6 +54,35 @@ def test_a_run_writes_its_folder(finished):
     table = (result.run_dir / "eval.md").read_text()
     assert "| cn | Reward |" in table and "Average distance" in table and "# collisions" in table
     assert (result.run_dir / "curves.png").stat().st_size > 10_000
+
+
+def test_a_checkpoint_restores_into_the_states_shapes_as_into_the_state(finished):
+    """A resumed run reads into `jax.eval_shape` of its state (no second state in memory)."""
+    config, whole = finished
+    checkpointer = Checkpointer(whole.run_dir / "checkpoints")
+    shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), whole.state)
+    (from_state, step), (from_shapes, same_step) = checkpointer.restore(whole.state), checkpointer.restore(shapes)
+    checkpointer.close()
+    assert step == same_step == 2
+    for a, b in zip(jax.tree.leaves(from_shapes), jax.tree.leaves(from_state)):
+        assert a.dtype == b.dtype and a.sharding == b.sharding  # keys too: typed, with their implementation
+        if jax.dtypes.issubdtype(a.dtype, jax.dtypes.prng_key):
+            a, b = jax.random.key_data(a), jax.random.key_data(b)
+        np.testing.assert_array_equal(a, b)
+
+
+def test_on_a_cpu_each_period_waits_for_its_checkpoint(tiny, tmp_path, monkeypatch):
+    """The state is in host RAM already: writing behind the next period would copy it whole."""
+    waits = []
+
+    class Counting(Checkpointer):
+        def wait(self):
+            waits.append(self.latest_step())
+            super().wait()
+
+    monkeypatch.setattr(run_module, "Checkpointer", Counting)
+    run(tiny, tmp_path / "run", finish=False)
+    assert waits[:2] == [1, 2]  # each period's own checkpoint is on disk before the next period
 
 
 @pytest.mark.slow  # trains past the stop and compares two whole runs
