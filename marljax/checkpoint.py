@@ -71,11 +71,13 @@ def _drop_late_reads(previous: Any) -> None:
 
 
 class Checkpointer:
-    """Saves and restores train states under `directory`, keeping the newest `keep`."""
+    """Saves and restores train states under `directory`, keeping the newest `keep`, each
+    written behind the caller (`write_behind`, orbax's asynchronous save) or before `save`
+    returns."""
 
-    def __init__(self, directory: str | Path, keep: int = 2):
+    def __init__(self, directory: str | Path, keep: int = 2, write_behind: bool = True):
         self.directory = Path(directory).absolute()
-        options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True)
+        options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=write_behind)
         self.manager = ocp.CheckpointManager(self.directory, options=options)
         self.closed = False
 
@@ -83,8 +85,9 @@ class Checkpointer:
         return self.manager.latest_step()
 
     def save(self, step: int, state: Any) -> None:
-        """Starts writing `state` as `step`; returns once the arrays are copied off the
-        device (training goes on while the files are written; `close` waits for them)."""
+        """Writes `state` as `step`. Writing behind, returns once the arrays are copied off
+        the device (training goes on while the files are written; `close` waits for them);
+        otherwise once the checkpoint is on disk."""
         self.manager.save(step, args=ocp.args.StandardSave(_savable(state)))
 
     def restore(self, like: Any, step: int | None = None) -> tuple[Any, int]:

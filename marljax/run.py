@@ -13,8 +13,8 @@ one evaluation period, jitted once with the state donated; after each the metric
 checked (a NaN stops the run, naming the period and the seeds, before anything is
 saved, so the last good checkpoint stays) and a checkpoint is written. On an accelerator
 orbax copies the state to host RAM and training goes on while it writes; on a CPU the
-next period waits for the write, because the state lives in host RAM already and, donated
-while orbax still reads it, would be copied whole (measured: a 2 GB state's three
+checkpoint is written before the next period (orbax's synchronous save), because the state
+lives in host RAM already and, donated while orbax still reads it, would be copied whole (measured: a 2 GB state's three
 periods peaked at 4.0 GiB resident and took 25.9 s against 2.2 GiB and 9.5 s waiting, once,
 on the project's AMD EPYC beside two training runs).
 A resumed run reads its checkpoint into the state's shapes (`jax.eval_shape`) rather
@@ -188,12 +188,12 @@ def run(
     try:
         init, advance = _compiled(trainer, config.seeds)
         keys = jax.device_put(config_keys(config), seed_sharding(config.seeds))
-        checkpointer = Checkpointer(run_dir / "checkpoints")
+        write_behind = jax.devices()[0].platform != "cpu"  # see the module's docstring
+        checkpointer = Checkpointer(run_dir / "checkpoints", write_behind=write_behind)
         if checkpointer.latest_step() is not None:
             state, done = checkpointer.restore(jax.eval_shape(init, keys))
         else:
             state = init(keys)
-        write_behind = jax.devices()[0].platform != "cpu"  # see the module's docstring
         history = read_history(run_dir, done)
         seeds = config_seeds(config)
         logger = open_loggers(loggers, run_dir, config, history)
@@ -218,8 +218,6 @@ def run(
             with _deferred_interrupt():  # the log line and the checkpoint's start (on a CPU, its write), whole
                 _append_line(run_dir / "metrics.jsonl", record)
                 checkpointer.save(done, state)
-                if not write_behind:
-                    checkpointer.wait()
             logger.write(record)
             if on_period is not None:
                 on_period(done, total, metrics)

@@ -209,8 +209,8 @@ def check_memory(config: TrainConfig, needed: int, checkpointed: bool = False) -
     """Refuses a config whose replay buffers (`needed` bytes) do not fit in the memory
     available now. A checkpointed run (`marljax.run`) on an accelerator copies the whole
     state into host RAM after each period and trains on while orbax writes it, so the host
-    must hold the buffers too; on a CPU the run waits for each write instead, and the
-    buffers need room once."""
+    must hold the buffers too; on a CPU each checkpoint is written before the next period,
+    and the buffers need room once."""
     what = (
         f"the replay buffers need {needed / 2**30:,.1f} GiB (buffer_size {config.buffer_size:,} x"
         f" {needed // (config.buffer_size * config.seeds):,} bytes per transition x {config.seeds} seed(s))"

@@ -73,16 +73,16 @@ def test_a_checkpoint_restores_into_the_states_shapes_as_into_the_state(finished
 
 def test_on_a_cpu_each_period_waits_for_its_checkpoint(tiny, tmp_path, monkeypatch):
     """The state is in host RAM already: writing behind the next period would copy it whole."""
-    waits = []
+    on_disk = []
 
-    class Counting(Checkpointer):
-        def wait(self):
-            waits.append(self.latest_step())
-            super().wait()
+    class Watching(Checkpointer):
+        def save(self, step, state):
+            super().save(step, state)
+            on_disk.append((self.directory / str(step)).is_dir())  # orbax renames a finished write into place
 
-    monkeypatch.setattr(run_module, "Checkpointer", Counting)
+    monkeypatch.setattr(run_module, "Checkpointer", Watching)
     run(tiny, tmp_path / "run", finish=False)
-    assert waits[:2] == [1, 2]  # each period's own checkpoint is on disk before the next period
+    assert on_disk[:2] == [True, True]  # each period's own checkpoint is on disk before the next period
 
 
 @pytest.mark.slow  # trains past the stop and compares two whole runs
