@@ -431,7 +431,7 @@ class Experiment:
         text = self.heading("How CDC's heat kernel weighs the messages")
         text += "Every step of the best model's test episodes, per seed:\n\n" + header.format("Setting, seed")
         for setting in settings:
-            for seed, episodes in enumerate(self.cdc_episodes(setting, self.budget.test_episodes)):
+            for seed, episodes in zip(self.budget.seed_numbers(), self.cdc_episodes(setting, self.budget.test_episodes)):
                 steps = episodes["running"]
                 stats = analysis.weight_statistics(
                     episodes["messages"]["heat_kernel"][steps], episodes["messages"]["edge_weights"][steps]
