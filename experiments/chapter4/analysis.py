@@ -114,9 +114,11 @@ def save_panels(figure: Any, axes: np.ndarray, n_panels: int, path: str | Path, 
     """Writes a figure of panels as a PNG, the grid's unused axes blanked."""
     for ax in axes.flat[n_panels:]:
         ax.axis("off")
-    figure.suptitle(title, fontsize=11)
-    # The panels' titles stay below the figure's: a fixed 0.45 inch band, whatever the height.
-    figure.tight_layout(rect=(0, 0, 1, 1 - 0.45 / figure.get_figheight()))
+    # The figure's title in a fixed 0.45 inch band above the panels, whatever the height:
+    # placed after the layout, so tight_layout does not reserve room for it a second time.
+    height = figure.get_figheight()
+    figure.tight_layout(rect=(0, 0, 1, 1 - 0.45 / height))
+    figure.suptitle(title, fontsize=11, y=1 - 0.12 / height, va="top")
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return Path(path)
