@@ -14,9 +14,10 @@ checked (a NaN stops the run, naming the period and the seeds, before anything i
 saved, so the last good checkpoint stays) and a checkpoint is written. On an accelerator
 orbax copies the state to host RAM and training goes on while it writes; on a CPU the
 checkpoint is written before the next period (orbax's synchronous save), because the state
-lives in host RAM already and, donated while orbax still reads it, would be copied whole (measured: a 2 GB state's three
-periods peaked at 4.0 GiB resident and took 25.9 s against 2.2 GiB and 9.5 s waiting, once,
-on the project's AMD EPYC beside two training runs).
+lives in host RAM already and, donated while orbax still reads it, would be copied whole
+(measured: a 2 GB state's three periods peaked at 4.0 GiB resident and took 25.9 s,
+against 2.2 GiB and 9.5 s when each write finished first, once, on the project's AMD EPYC
+beside two training runs; a synchronous save peaks as low, 1.31 GiB for a 1 GiB state).
 A resumed run reads its checkpoint into the state's shapes (`jax.eval_shape`) rather
 than beside a freshly built state, so resuming does not hold the buffers twice either.
 A run started again with the same config resumes from its latest checkpoint and ends exactly as an
