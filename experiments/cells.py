@@ -13,7 +13,17 @@ record last, and a cell whose record exists is not run again. A cell trains as a
 `marljax.run` in `<results>/cells/.training/<name>/`, with a checkpoint after every
 evaluation period: a cell stopped mid-way (a kill, the end of a session) resumes from its
 last checkpoint when its command runs again, and ends as it would have uninterrupted; the
-folder is deleted once the record is written. Records written before the best model was kept
+folder is deleted once the record is written.
+
+A cell too long for one sitting can be trained in parts (`seeds`: a run of consecutive seeds
+of its budget's, e.g. 1, 2001, 4001 of chapter 4's five): each part is a cell of its own in
+`<results>/cells/parts/<name>.seeds-<s1>-<s2>....json` with its actors, trained and resumed
+as above. Each seed's training depends on its own key only, so a part trains its seeds as
+the whole cell would (up to the floating-point rounding of a differently batched program).
+When the parts cover the budget's seeds, the cell's record and actors are assembled from
+them (the pooled metrics from the parts' means and standard deviations, weighted by their
+seeds; the wall time their sum; each part's time and conditions under "parts") and the
+part files are deleted. Records written before the best model was kept
 (chapter 3's committed ones) have no "best" and no best actors; the final model's fields
 read as before.
 """
@@ -64,16 +74,26 @@ def evaluation_record(env: Any, per_episode: dict) -> dict:
     }
 
 
+PARTS = "parts"  # cells/parts/: the records and actors of cells trained in parts, until assembled
+PART_FIELDS = ("seeds", "seconds", "frames_per_second", "machine", "run_conditions")  # each part's, in its cell's record
+
+
 def run_cell(
-    results_dir: Path, name: str, config: TrainConfig, log=print, same_config: bool = False, train: bool = True
+    results_dir: Path,
+    name: str,
+    config: TrainConfig,
+    log=print,
+    same_config: bool = False,
+    train: bool = True,
+    seeds: Sequence[int] | None = None,
 ) -> dict | None:
     """The cell's record, training it first unless its record exists (without `train`: None
     in its place). With `same_config`, a record trained with another config is refused, naming
     what differs, rather than reused (chapter 3's committed records predate fields whose
-    defaults have changed since)."""
+    defaults have changed since). With `seeds` (consecutive seeds of the config's), only that
+    part of the cell is trained: the record is None until the parts cover every seed, when it
+    is assembled from them."""
     record_path = results_dir / "cells" / f"{name}.json"
-    if not record_path.exists() and not train:
-        return None
     if record_path.exists():
         record = json.loads(record_path.read_text())
         if same_config:
@@ -85,6 +105,28 @@ def run_cell(
                     f" delete {results_dir / 'cells' / name}.* to train it again"
                 )
         return record
+    if seeds is not None and list(seeds) != config_seeds(config):
+        if train:
+            part = part_config(config, seeds)
+            part_name = f"{name}.seeds-" + "-".join(map(str, seeds))
+            if not (results_dir / "cells" / PARTS / f"{part_name}.json").exists():
+                _train_record(results_dir, results_dir / "cells" / PARTS, part_name, part, log)
+        return assemble_parts(results_dir, name, config, log)
+    if not train:
+        return None
+    trained = sorted(seed for part in _parts(results_dir, name) for seed in part["seeds"])
+    if trained:  # training every seed again would waste the parts
+        left = [seed for seed in config_seeds(config) if seed not in trained]
+        raise ValueError(
+            f"{name} is being trained in parts (seeds {', '.join(map(str, trained))} are in"
+            f" {results_dir / 'cells' / PARTS}); train the others with --seeds {','.join(map(str, left))}"
+        )
+    return _train_record(results_dir, results_dir / "cells", name, config, log)
+
+
+def _train_record(results_dir: Path, folder: Path, name: str, config: TrainConfig, log) -> dict:
+    """Trains a cell (in `results_dir/cells/.training/<name>`) and writes its record and
+    actors in `folder`."""
     trainer = make_trainer(config)
     seeds = config_seeds(config)
     log(f"{name}: training {config.algo} on {config.env} ({config.n_agents} agents), seeds {seeds}")
@@ -113,10 +155,7 @@ def run_cell(
         "machine": report.machine(),
         "run_conditions": usage,  # what else the machine was doing: the wall time depends on it
     }
-    for model, actors in (("final", states.actor), ("best", states.best_actor)):
-        path = results_dir / "cells" / f"{name}.{ACTOR_FILES[model]}.msgpack"
-        write_atomically(path, serialization.to_bytes(jax.device_get(actors)))
-    write_atomically(record_path, (json.dumps(record, indent=1) + "\n").encode())
+    _write_cell(folder, name, record, {"final": states.actor, "best": states.best_actor})
     shutil.rmtree(work)  # its checkpoints: the record and the actors hold what is kept
     summary = final["metrics"]["return"], best["metrics"]["return"]
     log(
@@ -124,6 +163,144 @@ def run_cell(
         f" {summary[1]['mean']:.2f} ± {summary[1]['std']:.2f} (best by training reward) in {seconds:.0f} s"
     )
     return record
+
+
+def _write_cell(folder: Path, name: str, record: dict, actors: dict[str, Any]) -> None:
+    """A cell's actors (`actors[model]`, every seed) and, last, its record, each written atomically."""
+    for model, tree in actors.items():
+        write_atomically(folder / f"{name}.{ACTOR_FILES[model]}.msgpack", serialization.to_bytes(jax.device_get(tree)))
+    write_atomically(folder / f"{name}.json", (json.dumps(record, indent=1) + "\n").encode())
+
+
+def part_config(config: TrainConfig, seeds: Sequence[int]) -> TrainConfig:
+    """The config that trains `seeds`, consecutive seeds of `config`'s sweep, and only them."""
+    refuse_part(seeds, config_seeds(config))
+    return config.replace(seed=seeds[0], seeds=len(seeds))
+
+
+def refuse_part(seeds: Sequence[int], every: Sequence[int]) -> None:
+    """Raises ValueError, saying what is allowed, unless `seeds` are consecutive seeds of `every`."""
+    seeds, every = list(seeds), list(every)
+    start = every.index(seeds[0]) if seeds and seeds[0] in every else None
+    if start is None or every[start : start + len(seeds)] != seeds:
+        raise ValueError(
+            f"seeds {', '.join(map(str, seeds)) or '(none)'}: a part of a cell trains consecutive seeds of its"
+            f" budget's {', '.join(map(str, every))} (for example {','.join(map(str, every[: max(1, len(every) // 2)]))})"
+        )
+
+
+def seeds_option(seeds: Sequence[int], every: Sequence[int]) -> tuple[int, ...] | None:
+    """A command's --seeds (None where not given), refused with what is allowed unless its
+    seeds are consecutive seeds of the budget's `every`."""
+    if not seeds:
+        return None
+    try:
+        refuse_part(seeds, every)
+    except ValueError as error:
+        raise SystemExit(f"error: --seeds: {error}") from None
+    return tuple(seeds)
+
+
+def _parts(results_dir: Path, name: str) -> list[dict]:
+    """The records of `name`'s trained parts, in the order of their seeds."""
+    found = [json.loads(p.read_text()) for p in (results_dir / "cells" / PARTS).glob(f"{name}.seeds-*.json")]
+    return sorted(found, key=lambda part: part["seeds"][0])
+
+
+def assemble_parts(results_dir: Path, name: str, config: TrainConfig, log=print) -> dict | None:
+    """The record of a cell trained in parts once they cover its seeds (None before), written
+    with its actors in `cells/` and the parts' files deleted; refused where a part was trained
+    with another config or two parts share a seed."""
+    parts = _parts(results_dir, name)
+    for part in parts:
+        if config_from_json(part["config"]) != part_config(config, part["seeds"]):
+            raise ValueError(f"{results_dir / 'cells' / PARTS / part['name']}.json was trained with another config; delete it")
+    trained = [seed for part in parts for seed in part["seeds"]]
+    if len(set(trained)) < len(trained):
+        raise ValueError(f"{name}: two parts in {results_dir / 'cells' / PARTS} train the same seed; delete one")
+    if sorted(trained) != sorted(config_seeds(config)):
+        if parts:
+            log(f"{name}: seeds {', '.join(map(str, trained))} of {', '.join(map(str, config_seeds(config)))} trained")
+        return None
+    weights = [len(part["seeds"]) for part in parts]
+    models = {model: [model_record(part, model) for part in parts] for model in ("final", "best")}
+    seconds = sum(part["seconds"] for part in parts)
+    record = {
+        "name": name,
+        "config": config_to_json(config),
+        "seeds": trained,
+        "episodes_per_seed": config.final_eval_episodes,
+        **_joined_evaluation(models["final"], weights),
+        "best": {
+            **_joined_evaluation(models["best"], weights),
+            "train_return": [r for best in models["best"] for r in best["train_return"]],
+        },
+        "curve": {
+            "episodes": parts[0]["curve"]["episodes"],
+            **{key: [row for part in parts for row in part["curve"][key]] for key in ("seed_episodes", *CURVES[1:])},
+        },
+        "seconds": seconds,  # the parts' wall times added (each part's under "parts")
+        "frames_per_second": config.total_steps * config.seeds / seconds,
+        "machine": "; ".join(sorted({part["machine"] for part in parts})),
+        "run_conditions": _joined_conditions(parts),
+        "parts": [{key: part[key] for key in PART_FIELDS} for part in parts],
+    }
+    folder = results_dir / "cells" / PARTS
+    actors = {}
+    for model, file in ACTOR_FILES.items():
+        trees = [_read_actors(folder / f"{part['name']}.{file}.msgpack", config_from_json(part["config"])) for part in parts]
+        actors[model] = jax.tree.map(lambda *leaves: np.concatenate(leaves), *trees)  # seeds in the parts' order
+    _write_cell(results_dir / "cells", name, record, actors)
+    for part in parts:  # the record holds what they held
+        for path in folder.glob(f"{part['name']}.*"):
+            path.unlink()
+    log(f"{name}: assembled from {len(parts)} parts (seeds {', '.join(map(str, trained))})")
+    return record
+
+
+def _joined_evaluation(evaluations: list[dict], weights: list[int]) -> dict:
+    """One evaluation record from those of parts with `weights` seeds each (the same episodes
+    per seed): the per-episode values joined, each metric's pooled mean and standard deviation
+    from the parts' (the mean of the squares is the variance plus the squared mean)."""
+    total = sum(weights)
+    metrics = {}
+    for metric, first in evaluations[0]["metrics"].items():
+        cells = [evaluation["metrics"][metric] for evaluation in evaluations]
+        mean = sum(w * cell["mean"] for w, cell in zip(weights, cells)) / total
+        square = sum(w * (cell["std"] ** 2 + cell["mean"] ** 2) for w, cell in zip(weights, cells)) / total
+        metrics[metric] = {
+            "label": first["label"],
+            "mean": mean,
+            "std": float(np.sqrt(max(square - mean**2, 0.0))),
+            "per_seed_mean": [m for cell in cells for m in cell["per_seed_mean"]],
+        }
+    return {
+        "metrics": metrics,
+        "per_episode_return": [row for evaluation in evaluations for row in evaluation["per_episode_return"]],
+        "per_episode": {
+            metric: [row for evaluation in evaluations for row in evaluation["per_episode"][metric]]
+            for metric in evaluations[0]["per_episode"]
+        },
+    }
+
+
+def _joined_conditions(parts: list[dict]) -> dict:
+    """The run conditions of parts trained one after another, weighted by their seconds (None
+    where a part did not count one; a niceness only where the parts share it)."""
+    seconds = [part["seconds"] for part in parts]
+
+    def weighted(key: str) -> float | None:
+        values = [part["run_conditions"].get(key) for part in parts]
+        if any(v is None for v in values):
+            return None
+        return round(sum(s * v for s, v in zip(seconds, values)) / sum(seconds), 2)
+
+    niceness = {part["run_conditions"]["niceness"] for part in parts}
+    return {
+        "cores_used": weighted("cores_used"),
+        "load_average": weighted("load_average"),
+        "niceness": niceness.pop() if len(niceness) == 1 else None,
+    }
 
 
 def train_cell(work: Path, name: str, config: TrainConfig, log=print) -> tuple[Any, dict[str, np.ndarray], dict]:
@@ -182,10 +359,14 @@ def load_actors(results_dir: Path, record: dict, model: Model = "final") -> tupl
     path = results_dir / "cells" / f"{record['name']}.{ACTOR_FILES[model]}.msgpack"
     if not path.exists():
         raise ValueError(f"{record['name']}: no {model} model's actors ({path.name}); the cell was run before they were kept")
-    trainer = make_trainer(config)
-    like = jax.eval_shape(jax.vmap(trainer.init_actor), config_keys(config))
+    return config, _read_actors(path, config)
+
+
+def _read_actors(path: Path, config: TrainConfig) -> Any:
+    """The actors of every seed of `config`'s sweep from their file."""
+    like = jax.eval_shape(jax.vmap(make_trainer(config).init_actor), config_keys(config))
     like = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), like)
-    return config, serialization.from_bytes(like, path.read_bytes())
+    return serialization.from_bytes(like, path.read_bytes())
 
 
 def model_record(record: dict, model: Model = "final") -> dict:

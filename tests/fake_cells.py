@@ -25,12 +25,16 @@ def record(name: str) -> dict:
 
 def replace_run_cell(monkeypatch, trained: set[str]) -> list[str]:
     """Replaces `cells.run_cell`: the cells named in `trained` are there, the others train
-    (instantly, the name appended to the returned list) when asked to, else are missing."""
+    (instantly, the name appended to the returned list) when asked to, else are missing. A
+    part of a cell (`seeds`) trains as "<name> seeds <s1>,<s2>..." and leaves the cell missing."""
     calls: list[str] = []
 
-    def run_cell(results_dir, name, config, log=print, same_config=False, train=True):
+    def run_cell(results_dir, name, config, log=print, same_config=False, train=True, seeds=None):
         if name in trained:
             return record(name)
+        if train and seeds is not None:
+            calls.append(f"{name} seeds {','.join(map(str, seeds))}")
+            return None
         if train:
             calls.append(name)
             return record(name)

@@ -1,9 +1,12 @@
 """The experiments' cells (experiments/cells.py): a cell stopped mid-way resumes from its
-last checkpoint and ends as one trained straight through; a diverged cell says how to start
-it again; a partly trained cell of another config is refused before anything compiles."""
+last checkpoint and ends as one trained straight through; a cell trained in parts of its
+seeds ends as one trained at once; a diverged cell says how to start it again; a partly
+trained cell of another config is refused before anything compiles."""
 
 import json
 
+import jax
+import numpy as np
 import pytest
 
 from experiments import cells
@@ -69,3 +72,50 @@ def test_a_table_shows_a_cell_another_process_finished_while_this_one_trained():
 
     assert cells.table_cells(["a", "b"], ["x"], cell) == {"a": {"x": {"name": "a"}}, "b": {"x": {"name": "b"}}}
     assert cells.table_cells(["c"], ["x"], lambda row, column: None) == {"c": {}}
+
+
+@pytest.mark.slow  # three smoke trainings (about 2 minutes): make test-slow
+def test_a_cell_trained_in_parts_is_the_cell_trained_at_once(tmp_path):
+    whole = cells.run_cell(tmp_path / "whole", "cell", SMOKE)
+    assert cells.run_cell(tmp_path, "cell", SMOKE, seeds=[2001]) is None  # one of the two seeds: no record yet
+    assert (tmp_path / "cells" / cells.PARTS / "cell.seeds-2001.json").exists()
+    with pytest.raises(ValueError, match=r"is being trained in parts \(seeds 2001 are in .*\); train the others with --seeds 1$"):
+        cells.run_cell(tmp_path, "cell", SMOKE)
+    joined = cells.run_cell(tmp_path, "cell", SMOKE, seeds=[1])
+    assert joined["seeds"] == whole["seeds"] == [1, 2001] and [p["seeds"] for p in joined["parts"]] == [[1], [2001]]
+    assert not list((tmp_path / "cells" / cells.PARTS).iterdir())  # the parts' files, assembled, are gone
+    for model in ("final", "best"):  # each seed trains on its own key: the same numbers, to rounding
+        ours, theirs = cells.model_record(joined, model), cells.model_record(whole, model)
+        np.testing.assert_allclose(ours["per_episode_return"], theirs["per_episode_return"], rtol=1e-4, atol=1e-4)
+        for metric, cell in theirs["metrics"].items():
+            np.testing.assert_allclose(ours["metrics"][metric]["mean"], cell["mean"], rtol=1e-4, atol=1e-4)
+            np.testing.assert_allclose(ours["metrics"][metric]["std"], cell["std"], rtol=1e-4, atol=1e-4)
+        _, actors = cells.load_actors(tmp_path, joined, model)
+        _, straight = cells.load_actors(tmp_path / "whole", whole, model)
+        jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-4), actors, straight)
+    np.testing.assert_allclose(joined["curve"]["eval_return"], whole["curve"]["eval_return"], rtol=1e-4, atol=1e-4)
+    assert joined["seconds"] == sum(p["seconds"] for p in joined["parts"])
+    assert cells.run_cell(tmp_path, "cell", SMOKE, seeds=[1]) == joined  # assembled: the record, trained no more
+
+
+def test_a_part_of_a_cell_trains_consecutive_seeds_of_its_budget():
+    five = budgets.get("thesis").config("formation_control", 4, "ddpg")
+    part = cells.part_config(five, [4001, 6001, 8001])
+    assert cells.config_seeds(part) == [4001, 6001, 8001] and part.replace(seed=five.seed, seeds=five.seeds) == five
+    for wrong in ([1, 4001], [6001, 4001], [3], []):
+        with pytest.raises(ValueError, match="part of a cell trains consecutive seeds of its budget's 1, 2001, 4001, 6001, 8001"):
+            cells.part_config(five, wrong)
+
+
+def test_parts_pool_their_metrics_as_one_evaluation_would():
+    values = np.random.default_rng(0).normal(size=(5, 7))  # 5 seeds, 7 episodes each
+
+    def evaluation(rows):
+        summary = {"label": "Reward", "mean": rows.mean(), "std": rows.std(), "per_seed_mean": rows.mean(axis=1).tolist()}
+        return {"metrics": {"return": summary}, "per_episode_return": rows.tolist(), "per_episode": {"x": rows.tolist()}}
+
+    joined = cells._joined_evaluation([evaluation(values[:3]), evaluation(values[3:])], [3, 2])
+    assert joined["metrics"]["return"]["mean"] == pytest.approx(values.mean())
+    assert joined["metrics"]["return"]["std"] == pytest.approx(values.std())
+    assert joined["metrics"]["return"]["per_seed_mean"] == pytest.approx(values.mean(axis=1).tolist())
+    assert joined["per_episode"]["x"] == values.tolist() == joined["per_episode_return"]

@@ -146,6 +146,17 @@ def test_a_run_on_a_subset_trains_it_and_keeps_the_cells_trained_before(tmp_path
     assert "| Dynamic Pack Control N = 4 | TarMAC | 7.25 ± 0.00 | 7.25 ± 0.00 | 7.25 |" in table
 
 
+def test_seeds_train_a_part_of_each_chosen_cell(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained=set())
+    chapter4.main("table-4-1", "smoke", envs=(SETTING[0],), agents=(4,), algos=("cdc",), results_dir=tmp_path, seeds=(2001,))
+    assert calls == ["formation_control-4-cdc seeds 2001", "formation_control-4-cdc seeds 2001"]  # looked for twice
+    assert "| CDC | — (" in (tmp_path / "smoke" / "table_4_1.md").read_text()  # not whole yet
+    with pytest.raises(SystemExit, match="pack_control-4-\\w+ is trained in parts \\(--seeds\\): its record is assembled"):
+        chapter4.main("table-4-3", "smoke", results_dir=tmp_path, seeds=(2001,))
+    with pytest.raises(SystemExit, match="--seeds: seeds 2001, 1: a part of a cell trains consecutive seeds of its budget's 1"):
+        chapter4.main("table-4-1", "smoke", results_dir=tmp_path, seeds=(2001, 1))
+
+
 def test_table_4_5_trains_the_thresholds_chosen_and_shows_every_one_trained(tmp_path, monkeypatch):
     calls = fake_cells.replace_run_cell(monkeypatch, trained={"formation_control-4-cdc", "formation_control-4-cdc-s_0.01"})
     chapter4.main("table-4-5", "smoke", thresholds=(0.1,), results_dir=tmp_path)

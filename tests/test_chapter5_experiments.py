@@ -160,6 +160,14 @@ def test_a_run_on_a_subset_trains_it_and_keeps_the_cells_trained_before(tmp_path
     assert "| Extreme conditions | When2Com | 7.25 ± 0.00 | 7.25 ± 0.00 | 1 |" in table
 
 
+def test_seeds_train_a_part_of_each_chosen_cell(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained=set())
+    chapter5.main("table-5-4", "smoke", conditions=("drones_wind",), algos=("cdc",), results_dir=tmp_path, seeds=(1,))
+    assert calls == ["drones_wind-4-cdc seeds 1", "drones_wind-4-cdc seeds 1"]  # looked for twice, missing until whole
+    with pytest.raises(SystemExit, match="seeds 4001: a part of a cell trains consecutive seeds of its budget's 1, 2001 "):
+        chapter5.main("table-5-4", "smoke", results_dir=tmp_path, seeds=(4001,))
+
+
 # --- every command at the smoke budget (make test-slow) -------------------------------------------
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):

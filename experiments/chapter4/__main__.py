@@ -112,6 +112,7 @@ class Experiment:
     test_agents: tuple[int, ...] = TEST_AGENTS
     only_trained: bool = False  # tables and figures of the cells there, training none
     thresholds: tuple[float, ...] = THRESHOLD_VALUES  # table 4.5's cells to train
+    seeds: tuple[int, ...] | None = None  # train only these of each chosen cell's seeds (a part: cells.run_cell)
 
     @property
     def out(self) -> Path:
@@ -136,7 +137,15 @@ class Experiment:
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
         config = self.budget.config(env, n_agents, algo, **changes)
         train = train and not self.only_trained and (self.chosen(setting, algo) or not optional)
-        record = cells.run_cell(self.out, name, config, same_config=True, train=train)
+        seeds = self.seeds if train else None
+        record = cells.run_cell(self.out, name, config, same_config=True, train=train, seeds=seeds)
+        if record is None and seeds is not None:
+            if optional:
+                return None
+            raise SystemExit(
+                f"error: {name} is trained in parts (--seeds): its record is assembled"
+                " once the parts cover the budget's seeds, and this command needs it"
+            )
         if record is None and not optional:
             raise SystemExit(
                 f"error: {name} is not trained in {self.out}; --only-trained leaves missing cells out of table-4-1,"
@@ -553,6 +562,7 @@ def main(
     thresholds: tuple[float, ...] = THRESHOLD_VALUES,
     results_dir: Path = ROOT,
     only_trained: bool = False,
+    seeds: tuple[int, ...] = (),
 ) -> None:
     """Runs one chapter 4 experiment (or all) at a budget, training the cells of the chosen
     environments, algorithms and numbers of agents (table 4.1's settings by team size);
@@ -560,7 +570,10 @@ def main(
     --test-agents: the teams table 4.3 tests Pack Control's N = 4 actors with; --thresholds:
     the values of s whose cells table 4.5 trains (it shows every one trained). With
     --only-trained, table 4.1, its learning curves, figure 4.10 and table 4.5 show the cells
-    already trained and train none (the others "—")."""
+    already trained and train none (the others "—"). --seeds trains a cell too long for one
+    sitting in parts: only these of each chosen cell's seeds (consecutive seeds of the
+    budget's, e.g. --seeds 1 2001 4001, then --seeds 6001 8001); its record is assembled, and
+    shown, once the parts cover every seed."""
     cells.refuse_unknown(
         {
             "envs": (envs, ENVS),
@@ -570,7 +583,10 @@ def main(
             "thresholds": (thresholds, THRESHOLD_VALUES),
         }
     )
-    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents, test_agents, only_trained, thresholds)
+    part = cells.seeds_option(seeds, budgets.get(budget).seed_numbers())
+    experiment = Experiment(
+        budgets.get(budget), results_dir, envs, algos, agents, test_agents, only_trained, thresholds, part
+    )
     cells.run_commands(COMMANDS, command, experiment)
 
 

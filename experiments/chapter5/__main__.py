@@ -47,6 +47,7 @@ class Experiment:
     conditions: tuple[str, ...] = CONDITIONS
     algos: tuple[str, ...] = ALGORITHMS
     only_trained: bool = False  # tables, figures and statistics of the cells there, training none
+    seeds: tuple[int, ...] | None = None  # train only these of each chosen cell's seeds (a part: cells.run_cell)
 
     @property
     def out(self) -> Path:
@@ -58,7 +59,7 @@ class Experiment:
         config = self.budget.config(condition, budgets.N_DRONES, algo)
         name = f"{condition}-{budgets.N_DRONES}-{algo}"
         train = not self.only_trained and condition in self.conditions and algo in self.algos
-        return cells.run_cell(self.out, name, config, same_config=True, train=train)
+        return cells.run_cell(self.out, name, config, same_config=True, train=train, seeds=self.seeds if train else None)
 
     def records(self) -> dict[str, dict[str, dict]]:
         """condition -> algorithm -> record of the cells every command shows: the chosen ones
@@ -277,12 +278,16 @@ def main(
     algos: tuple[str, ...] = ALGORITHMS,
     results_dir: Path = ROOT,
     only_trained: bool = False,
+    seeds: tuple[int, ...] = (),
 ) -> None:
     """Runs one chapter 5 command (or all) at a budget, training the cells of the chosen
     conditions and algorithms; every command shows those and every cell trained before.
-    With --only-trained, from the cells already trained."""
+    With --only-trained, from the cells already trained. --seeds trains a cell too long for
+    one sitting in parts: only these of each chosen cell's seeds (consecutive seeds of the
+    budget's); its record is assembled, and shown, once the parts cover every seed."""
     cells.refuse_unknown({"conditions": (conditions, CONDITIONS), "algos": (algos, ALGORITHMS)})
-    experiment = Experiment(budgets.get(budget), results_dir, conditions, algos, only_trained)
+    part = cells.seeds_option(seeds, budgets.get(budget).seed_numbers())
+    experiment = Experiment(budgets.get(budget), results_dir, conditions, algos, only_trained, part)
     cells.run_commands(COMMANDS, command, experiment)
 
 
