@@ -17,7 +17,9 @@ checkpoint is written before the next period (orbax's synchronous save), because
 lives in host RAM already and, donated while orbax still reads it, would be copied whole
 (measured: a 2 GB state's three periods peaked at 4.0 GiB resident and took 25.9 s,
 against 2.2 GiB and 9.5 s when each write finished first, once, on the project's AMD EPYC
-beside two training runs; a synchronous save peaks as low, 1.31 GiB for a 1 GiB state).
+beside two training runs). A synchronous save still copies what it writes: a 1 GiB state of
+random floats peaked at 2.2 to 2.7 GiB resident over two saves, and a training run on a CPU
+needs about three times its buffers (`train.CPU_CHECKPOINT_FOOTPRINT`, which `run` checks).
 A resumed run reads its checkpoint into the state's shapes (`jax.eval_shape`) rather
 than beside a freshly built state, so resuming does not hold the buffers twice either.
 A run started again with the same config resumes from its latest checkpoint and ends exactly as an

@@ -205,12 +205,24 @@ def buffer_bytes(config: TrainConfig, example: Any) -> int:
     return config.buffer_size * sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(example)) * config.seeds
 
 
+# A checkpointed run on a CPU holds about this many times its buffers at its peak: the
+# buffers, orbax's copies of the arrays it is writing (random floats do not compress), and
+# what the allocator keeps of them after the write. Measured on the project's AMD EPYC
+# (2026-12-24): TarMAC on Formation Control N = 4 at the thesis budget, 2 seeds, 3.76 GiB
+# of buffers, 9.2 to 9.9 GiB resident between checkpoints once the buffers were full and
+# 13.7 GiB at its peak (3.6 times); the 3-seed run beside a 5 GB process was killed at 17.8 GB.
+CPU_CHECKPOINT_FOOTPRINT = 3
+
+
 def check_memory(config: TrainConfig, needed: int, checkpointed: bool = False) -> None:
     """Refuses a config whose replay buffers (`needed` bytes) do not fit in the memory
-    available now. A checkpointed run (`marljax.run`) on an accelerator copies the whole
-    state into host RAM after each period and trains on while orbax writes it, so the host
-    must hold the buffers too; on a CPU each checkpoint is written before the next period,
-    and the buffers need room once."""
+    available now. The jitted program updates the buffers in place (XLA aliases the donated
+    state: XLA's memory analysis of one TarMAC period gives 0.04 GiB of temporaries beside
+    0.38 GiB of buffers), so a run without checkpoints
+    needs room for them once. A checkpointed run (`marljax.run`) on an accelerator copies
+    the whole state into host RAM after each period and trains on while orbax writes it, so
+    the host must hold the buffers too; on a CPU the writes need room as well
+    (`CPU_CHECKPOINT_FOOTPRINT` times the buffers in all)."""
     what = (
         f"the replay buffers need {needed / 2**30:,.1f} GiB (buffer_size {config.buffer_size:,} x"
         f" {needed // (config.buffer_size * config.seeds):,} bytes per transition x {config.seeds} seed(s))"
@@ -219,6 +231,12 @@ def check_memory(config: TrainConfig, needed: int, checkpointed: bool = False) -
     available, where = available_memory(config.seeds)
     if needed > available:
         raise ValueError(f"{what}, but {where} has {available / 2**30:,.1f} GiB available; {advice}")
+    if checkpointed and where == HOST and CPU_CHECKPOINT_FOOTPRINT * needed > available:
+        raise ValueError(
+            f"{what}, and a run that writes checkpoints on a CPU about {CPU_CHECKPOINT_FOOTPRINT} times that"
+            f" ({CPU_CHECKPOINT_FOOTPRINT * needed / 2**30:,.1f} GiB: the buffers and orbax's copies while it"
+            f" writes), but {where} has {available / 2**30:,.1f} GiB available; {advice}"
+        )
     if checkpointed and where != HOST and needed > host_memory():
         raise ValueError(
             f"{what} on {where}, and the checkpoint's copy of them as much of {HOST}, which has"
