@@ -59,6 +59,18 @@ def test_a_finished_cell_is_not_trained_again(results, monkeypatch):
     assert record["name"] == "swapping_cn-2-md_maddpg"
 
 
+def test_seeds_train_a_part_of_each_chosen_cell(tmp_path, monkeypatch):
+    calls = fake_cells.replace_run_cell(monkeypatch, trained=set())
+    monkeypatch.setattr(chapter3.Experiment, "references", lambda self, rows, header: "")  # no scripted episodes
+    chapter3.main("table-3-1", "long", envs=("waterworld",), algos=("maddpg",), results_dir=tmp_path, seeds=(0, 1))
+    assert calls == ["waterworld-2-maddpg seeds 0,1", "waterworld-2-maddpg seeds 0,1"]  # looked for twice
+    assert "| Waterworld | Reward | — (" in (tmp_path / "long" / "table_3_1.md").read_text()  # not whole yet
+    with pytest.raises(SystemExit, match="swapping_cn-2-md_maddpg-memory_8 is trained in parts \(--seeds\)"):
+        chapter3.main("memory", "long", results_dir=tmp_path, seeds=(2,))
+    with pytest.raises(SystemExit, match="--seeds: seeds 1, 0: a part of a cell trains consecutive seeds of its budget's 0, 1, 2"):
+        chapter3.main("table-3-1", "long", results_dir=tmp_path, seeds=(1, 0))
+
+
 def test_unknown_choices_are_refused(tmp_path):
     with pytest.raises(SystemExit, match="unknown envs \\['nowhere'\\]"):
         chapter3.main("table-3-1", "smoke", envs=("nowhere",), results_dir=tmp_path)

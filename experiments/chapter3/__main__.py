@@ -14,7 +14,8 @@ all. Every run is vmapped over the budget's seeds. Results go to
 experiments/results/chapter3/<budget>/ next to the thesis's numbers; a cell already there
 is not trained again (delete its files to redo it). --envs, --algos and --agents choose the
 cells to train; tables 3.1-3.5 show those and every cell trained before, so that a run on a
-subset adds to the results without dropping the rest.
+subset adds to the results without dropping the rest. --seeds trains a cell too long for one
+sitting (the long budget's Waterworld) in parts of its seeds, as chapter 4's does.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from experiments import cells
 from experiments.chapter3 import analysis, budgets, communication, memory_probe
 from experiments.chapter3 import thesis_numbers as thesis
 from marljax import report
+from marljax.sweep import config_seeds
 from marljax.train import make_trainer
 
 ROOT = Path(__file__).resolve().parents[2] / "experiments" / "results" / "chapter3"
@@ -74,15 +76,19 @@ class Experiment:
     envs: tuple[str, ...] = ENVS
     algos: tuple[str, ...] = thesis.ALGORITHMS
     agents: tuple[int, ...] = thesis.N_AGENTS
+    part_seeds: tuple[int, ...] | None = None  # --seeds: train only this part of each chosen cell's seeds
 
     @property
     def out(self) -> Path:
         return self.root / self.budget.name
 
     def cell(self, env: str, algo: str, n_agents: int = 2, tag: str = "", train: bool = True, **changes) -> dict | None:
-        """The cell's record, trained first unless it is there (without `train`: None then)."""
+        """The cell's record, trained first unless it is there (without `train`: None then).
+        With --seeds, a cell not trained yet trains that part of its seeds and is None until
+        its parts cover them all (experiments/cells.py)."""
         name = f"{env}-{n_agents}-{algo}" + (f"-{tag}" if tag else "")
-        return cells.run_cell(self.out, name, self.budget.config(env, algo, n_agents, **changes), train=train)
+        config = self.budget.config(env, algo, n_agents, **changes)
+        return cells.run_cell(self.out, name, config, train=train, seeds=self.part_seeds if train else None)
 
     def analysed_cells(self, envs: Sequence[str], cell: Callable[[str, bool], dict | None] | None = None) -> dict[str, dict]:
         """env -> record of the MD-MADDPG cells an analysis of `envs` reads (figures, seeds,
@@ -299,6 +305,11 @@ class Experiment:
             default = self.budget.config("swapping_cn", "md_maddpg").md_maddpg.memory_size
             tag = "" if size == default else f"memory_{size}"  # the default size is table 3.1's run
             record = self.cell("swapping_cn", "md_maddpg", tag=tag, memory_size=size)
+            if record is None:
+                raise SystemExit(
+                    f"error: swapping_cn-2-md_maddpg{'-' + tag if tag else ''} is trained in parts (--seeds): its"
+                    " record is assembled once the parts cover the budget's seeds, and figure 3.7 needs it"
+                )
             sizes.append(size)
             means.append(record["metrics"]["return"]["mean"])
             stds.append(record["metrics"]["return"]["std"])
@@ -387,12 +398,18 @@ def main(
     algos: tuple[str, ...] = thesis.ALGORITHMS,
     agents: tuple[int, ...] = thesis.N_AGENTS,
     results_dir: Path = ROOT,
+    seeds: tuple[int, ...] = (),
 ) -> None:
     """Runs one chapter 3 experiment (or all) at a budget, training the cells of the chosen
     environments, algorithms and (tables 3.2, 3.3) numbers of agents; tables 3.1-3.5 also
-    show every cell trained before."""
+    show every cell trained before. --seeds trains a cell too long for one sitting in parts:
+    only these of each chosen cell's seeds (consecutive seeds of the budget's, e.g. --seeds 0
+    1, then --seeds 2); its record is assembled, and shown, once the parts cover every seed
+    (the seed study's cells of figures 3.5 and 3.6, with seeds of their own, train whole)."""
     cells.refuse_unknown({"envs": (envs, ENVS), "algos": (algos, thesis.ALGORITHMS), "agents": (agents, thesis.N_AGENTS)})
-    experiment = Experiment(budgets.get(budget), results_dir, envs, algos, agents)
+    chosen = budgets.get(budget)
+    part = cells.seeds_option(seeds, config_seeds(chosen.config(ENVS[0], "maddpg")))
+    experiment = Experiment(chosen, results_dir, envs, algos, agents, part)
     cells.run_commands(COMMANDS, command, experiment)
 
 
