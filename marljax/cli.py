@@ -9,6 +9,7 @@ marljax list
 from __future__ import annotations
 
 import dataclasses
+import signal
 import sys
 import time
 from pathlib import Path
@@ -172,9 +173,9 @@ def main(args: list[str] | None = None) -> None:
         raise SystemExit(f"error: {error}") from None
     except TrainingDiverged as error:
         raise SystemExit(f"error: {error}") from None
-    except (RunInterrupted, KeyboardInterrupt) as error:  # Ctrl-C: the run says where it stopped
+    except (RunInterrupted, KeyboardInterrupt) as error:  # Ctrl-C or SIGTERM: the run says where it stopped
         print(f"\n{error or 'stopped by Ctrl-C'}", file=sys.stderr)
-        raise SystemExit(130) from None
+        raise SystemExit(128 + getattr(error, "signal", signal.SIGINT)) from None  # the shell's 130 or 143
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ A resumed run reads its checkpoint into the state's shapes (`jax.eval_shape`) ra
 than beside a freshly built state, so resuming does not hold the buffers twice either.
 A run started again with the same config resumes from its latest checkpoint and ends exactly as an
 uninterrupted one (tested with SIGKILL and with Ctrl-C, which stops cleanly after
-finishing the checkpoint being written). A run holds its folder (`flock` on `.lock`,
+finishing the checkpoint being written; SIGTERM, a job scheduler's stop, does the same). A run holds its folder (`flock` on `.lock`,
 dropped by the kernel when the process ends, so a kill leaves no stale lock): a second
 run into the same folder is refused. A metrics line is written whole and flushed to disk
 before its checkpoint; a cut last line (a kill mid-write) is dropped on resume.
@@ -63,7 +63,21 @@ class TrainingDiverged(RuntimeError):
 
 
 class RunInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped the run cleanly; its message says where and how to resume."""
+    """Ctrl-C or SIGTERM stopped the run cleanly; its message says where and how to resume
+    (`signal`: the one that stopped it)."""
+
+    def __init__(self, message: str, signal_number: int = signal.SIGINT):
+        super().__init__(message)
+        self.signal = signal_number
+
+
+class _Stopped(KeyboardInterrupt):
+    """SIGTERM in the main thread, raised like Ctrl-C's KeyboardInterrupt so that a job
+    scheduler's stop ends the run as cleanly (the checkpoint being written finished)."""
+
+
+def _raise_stopped(signum, frame):
+    raise _Stopped
 
 
 @dataclasses.dataclass
@@ -188,91 +202,112 @@ def run(
     run_dir = Path(run_dir)
     lock = _prepare_dir(run_dir, config, overwrite)
     checkpointer, logger, done, total = None, None, 0, trainer.derived.n_periods
-    try:
-        init, advance = _compiled(trainer, config.seeds)
-        keys = jax.device_put(config_keys(config), seed_sharding(config.seeds))
-        write_behind = jax.devices()[0].platform != "cpu"  # see the module's docstring
-        checkpointer = Checkpointer(run_dir / "checkpoints", write_behind=write_behind)
-        if checkpointer.latest_step() is not None:
-            state, done = checkpointer.restore(jax.eval_shape(init, keys))
-        else:
-            state = init(keys)
-        history = read_history(run_dir, done)
-        seeds = config_seeds(config)
-        logger = open_loggers(loggers, run_dir, config, history)
-        while done < total and (stop_after is None or done < stop_after):
-            state, metrics = advance(state)
-            metrics = {name: np.asarray(value)[:, 0] for name, value in jax.device_get(metrics).items()}
-            if not metrics["finite"].all():
-                bad = [seed for seed, ok in zip(seeds, metrics["finite"]) if not ok]
-                kept = (
-                    f"the last good checkpoint (after period {done}) is kept in {checkpointer.directory}"
-                    if done
-                    else "no checkpoint was written yet; change the settings (e.g. lower learning rates) and start"
-                    " again with --overwrite or another name"
-                )
-                raise TrainingDiverged(
-                    f"NaN or inf in losses or parameters during evaluation period {done + 1} of {total}"
-                    f" (update rounds up to {int(np.max(np.asarray(state.updates)))}), seeds {bad}; {kept}"
-                )
-            done += 1
-            record = {"period": done, **{name: value.tolist() for name, value in metrics.items()}}
-            history.append(record)
-            with _deferred_interrupt():  # the log line and the checkpoint's start (on a CPU, its write), whole
-                _append_line(run_dir / "metrics.jsonl", record)
-                checkpointer.save(done, state)
-            logger.write(record)
-            if on_period is not None:
-                on_period(done, total, metrics)
-        checkpointer.close()  # the last save is on disk before the results are written
-        summary = {}
-        if done == total and finish:
-            per_episode = evaluate_seeds(trainer, state.actor)
-            summary = report.summarise(trainer.env, per_episode)
-            report.write_evaluation(run_dir, trainer.env, config.algo, summary, config.final_eval_episodes, seeds)
-            _plot(run_dir, config, history)
-            first_seed = jax.tree.map(lambda x: x[0], state.actor)
-            episode = envs.record_episode(trainer.env, jax.random.key(config.seed), trainer.greedy_policy(first_seed))
-            envs.save_gif(trainer.env, episode, run_dir / "episode.gif")
-    except KeyboardInterrupt:
-        saved = None
-        if checkpointer is not None:
-            checkpointer.wait()  # the checkpoint being written is finished
-            saved = checkpointer.latest_step()
-        if saved is None:
-            where = "before the first evaluation period was saved; run the same command again to start it"
-        elif saved == total:
-            where = f"after all {total} evaluation periods (saved); run the same command again for the final evaluation"
-        else:
-            where = f"after evaluation period {saved} of {total} (saved in {checkpointer.directory / str(saved)});"
-            where += " run the same command again, without --overwrite, to resume from there"
-        raise RunInterrupted(f"stopped by Ctrl-C {where}") from None
-    finally:
-        if logger is not None:
-            logger.close()
-        if checkpointer is not None:
-            checkpointer.close()
-        if lock is not None:
-            lock.close()
+    with _stop_on_sigterm():  # a scheduler's SIGTERM stops the run as Ctrl-C does
+        try:
+            init, advance = _compiled(trainer, config.seeds)
+            keys = jax.device_put(config_keys(config), seed_sharding(config.seeds))
+            write_behind = jax.devices()[0].platform != "cpu"  # see the module's docstring
+            checkpointer = Checkpointer(run_dir / "checkpoints", write_behind=write_behind)
+            if checkpointer.latest_step() is not None:
+                state, done = checkpointer.restore(jax.eval_shape(init, keys))
+            else:
+                state = init(keys)
+            history = read_history(run_dir, done)
+            seeds = config_seeds(config)
+            logger = open_loggers(loggers, run_dir, config, history)
+            while done < total and (stop_after is None or done < stop_after):
+                state, metrics = advance(state)
+                metrics = {name: np.asarray(value)[:, 0] for name, value in jax.device_get(metrics).items()}
+                if not metrics["finite"].all():
+                    bad = [seed for seed, ok in zip(seeds, metrics["finite"]) if not ok]
+                    kept = (
+                        f"the last good checkpoint (after period {done}) is kept in {checkpointer.directory}"
+                        if done
+                        else "no checkpoint was written yet; change the settings (e.g. lower learning rates) and start"
+                        " again with --overwrite or another name"
+                    )
+                    raise TrainingDiverged(
+                        f"NaN or inf in losses or parameters during evaluation period {done + 1} of {total}"
+                        f" (update rounds up to {int(np.max(np.asarray(state.updates)))}), seeds {bad}; {kept}"
+                    )
+                done += 1
+                record = {"period": done, **{name: value.tolist() for name, value in metrics.items()}}
+                history.append(record)
+                with _deferred_interrupt():  # the log line and the checkpoint's start (on a CPU, its write), whole
+                    _append_line(run_dir / "metrics.jsonl", record)
+                    checkpointer.save(done, state)
+                logger.write(record)
+                if on_period is not None:
+                    on_period(done, total, metrics)
+            checkpointer.close()  # the last save is on disk before the results are written
+            summary = {}
+            if done == total and finish:
+                per_episode = evaluate_seeds(trainer, state.actor)
+                summary = report.summarise(trainer.env, per_episode)
+                report.write_evaluation(run_dir, trainer.env, config.algo, summary, config.final_eval_episodes, seeds)
+                _plot(run_dir, config, history)
+                first_seed = jax.tree.map(lambda x: x[0], state.actor)
+                episode = envs.record_episode(trainer.env, jax.random.key(config.seed), trainer.greedy_policy(first_seed))
+                envs.save_gif(trainer.env, episode, run_dir / "episode.gif")
+        except KeyboardInterrupt as error:
+            by = signal.SIGTERM if isinstance(error, _Stopped) else signal.SIGINT
+            saved = None
+            if checkpointer is not None:
+                checkpointer.wait()  # the checkpoint being written is finished
+                saved = checkpointer.latest_step()
+            if saved is None:
+                where = "before the first evaluation period was saved; run the same command again to start it"
+            elif saved == total:
+                where = f"after all {total} evaluation periods (saved); run the same command again for the final evaluation"
+            else:
+                where = f"after evaluation period {saved} of {total} (saved in {checkpointer.directory / str(saved)});"
+                where += " run the same command again, without --overwrite, to resume from there"
+            raise RunInterrupted(f"stopped by {'SIGTERM' if by == signal.SIGTERM else 'Ctrl-C'} {where}", by) from None
+        finally:
+            if logger is not None:
+                logger.close()
+            if checkpointer is not None:
+                checkpointer.close()
+            if lock is not None:
+                lock.close()
     return RunResult(run_dir, state, history, summary)
 
 
 @contextlib.contextmanager
-def _deferred_interrupt() -> Iterator[None]:
-    """Ctrl-C during the block takes effect when it ends (in the main thread, where Python
-    handles SIGINT)."""
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or previous is None:
+def _stop_on_sigterm() -> Iterator[None]:
+    """SIGTERM during the block stops the run as Ctrl-C does (in the main thread, where
+    Python handles signals; elsewhere, and for a caller that set its own handler, nothing changes)."""
+    previous = signal.getsignal(signal.SIGTERM)
+    if threading.current_thread() is not threading.main_thread() or previous is not signal.SIG_DFL:
         yield
         return
-    pending = []
-    signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    signal.signal(signal.SIGTERM, _raise_stopped)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _deferred_interrupt() -> Iterator[None]:
+    """Ctrl-C (and SIGTERM, under `_stop_on_sigterm`) during the block takes effect when it
+    ends (in the main thread, where Python handles signals)."""
+    handled = [signal.SIGINT] if signal.getsignal(signal.SIGINT) is not None else []  # None: set outside Python
+    handled += [signal.SIGTERM] if signal.getsignal(signal.SIGTERM) is _raise_stopped else []
+    if threading.current_thread() is not threading.main_thread() or not handled:
+        yield
+        return
+    previous = {s: signal.getsignal(s) for s in handled}
+    pending = []
+    for s in handled:
+        signal.signal(s, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     if pending:
-        raise KeyboardInterrupt
+        raise _Stopped if signal.SIGTERM in pending else KeyboardInterrupt
 
 
 def _append_line(path: Path, record: dict) -> None:

@@ -230,9 +230,11 @@ def test_a_held_run_folder_is_refused(tiny, tmp_path):
 
 # --- 8. Ctrl-C ------------------------------------------------------------------------------
 @pytest.mark.slow  # a training subprocess, then a resume
-def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
-    """SIGINT once a period is logged: a second run into the folder is refused meanwhile; the
-    first exits 130 saying where it stopped, log and checkpoint agree, and it resumes."""
+@pytest.mark.parametrize(("stop", "name"), [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")])
+def test_ctrl_c_or_sigterm_stops_cleanly_and_the_run_resumes(tiny, tmp_path, stop, name):
+    """SIGINT (or a scheduler's SIGTERM) once a period is logged: a second run into the folder
+    is refused meanwhile; the first exits 130 (143) saying where it stopped, log and
+    checkpoint agree, and it resumes."""
     # Far more periods than it runs before the signal: a period of these tiny networks takes
     # a fraction of a second, and 40 of them ended before the signal on a loaded machine.
     periods = 400
@@ -252,10 +254,10 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(tiny, tmp_path):
         with pytest.raises(SystemExit, match="stopped is in use by another run \\(process \\d+\\)"):
             cli.main(["train", *flags])
     finally:
-        process.send_signal(signal.SIGINT)
+        process.send_signal(stop)
         _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130, stderr
-    assert "Traceback" not in stderr and "Event loop" not in stderr
+    assert process.returncode == 128 + stop, stderr
+    assert "Traceback" not in stderr and "Event loop" not in stderr and f"stopped by {name} after" in stderr
     saved = int(stderr.split("after evaluation period ")[1].split()[0])
     assert (
         f"of {periods} (saved in" in stderr and "run the same command again, without --overwrite, to resume from there" in stderr
@@ -277,6 +279,21 @@ def test_ctrl_c_while_a_checkpoint_starts_waits_for_it():
             time.sleep(0.01)  # the signal is handled here, by the deferring handler
             finished.append(True)
     assert finished == [True] and signal.getsignal(signal.SIGINT) is before
+
+
+def test_sigterm_stops_a_run_as_ctrl_c_does_and_waits_for_a_checkpoint():
+    before = signal.getsignal(signal.SIGTERM)
+    finished = []
+    with run_module._stop_on_sigterm():
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGTERM)  # outside a checkpoint: at once
+        with pytest.raises(KeyboardInterrupt):
+            with run_module._deferred_interrupt():
+                signal.raise_signal(signal.SIGTERM)
+                time.sleep(0.01)
+                finished.append(True)  # the block ends first
+        assert signal.getsignal(signal.SIGTERM) is run_module._raise_stopped
+    assert finished == [True] and signal.getsignal(signal.SIGTERM) is before
 
 
 # --- 9. the environment API's argument types ------------------------------------------------
