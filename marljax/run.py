@@ -19,7 +19,7 @@ lives in host RAM already and, donated while orbax still reads it, would be copi
 against 2.2 GiB and 9.5 s when each write finished first, once, on the project's AMD EPYC
 beside two training runs). A synchronous save still copies what it writes: a 1 GiB state of
 random floats peaked at 2.2 to 2.7 GiB resident over two saves, and a training run on a CPU
-needs about three times its buffers (`train.CPU_CHECKPOINT_FOOTPRINT`, which `run` checks).
+needs about 3.6 times its buffers (`train.CPU_CHECKPOINT_FOOTPRINT`, which `run` checks).
 A resumed run reads its checkpoint into the state's shapes (`jax.eval_shape`) rather
 than beside a freshly built state, so resuming does not hold the buffers twice either.
 A run started again with the same config resumes from its latest checkpoint and ends exactly as an

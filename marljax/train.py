@@ -209,9 +209,10 @@ def buffer_bytes(config: TrainConfig, example: Any) -> int:
 # buffers, orbax's copies of the arrays it is writing (random floats do not compress), and
 # what the allocator keeps of them after the write. Measured on the project's AMD EPYC
 # (2026-12-24): TarMAC on Formation Control N = 4 at the thesis budget, 2 seeds, 3.76 GiB
-# of buffers, 9.2 to 9.9 GiB resident between checkpoints once the buffers were full and
-# 13.7 GiB at its peak (3.6 times); the 3-seed run beside a 5 GB process was killed at 17.8 GB.
-CPU_CHECKPOINT_FOOTPRINT = 3
+# of buffers, 6.9 to 13.5 GiB resident over the periods after the buffers were full (most
+# of the time 8.4 to 11.1) and 13.7 GiB at its peak, 3.6 times the buffers (the runtime's
+# own gigabyte or so included); the 3-seed run beside a 5 GB process was killed at 17.8 GB.
+CPU_CHECKPOINT_FOOTPRINT = 3.6
 
 
 def check_memory(config: TrainConfig, needed: int, checkpointed: bool = False) -> None:

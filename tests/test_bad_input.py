@@ -77,8 +77,8 @@ def test_a_checkpointed_run_on_an_accelerator_needs_host_memory_for_the_buffers_
 
 
 def test_a_checkpointed_run_on_a_cpu_needs_room_for_its_writes_too(tiny, tmp_path, monkeypatch):
-    """On a CPU orbax copies what it writes, so a checkpointed run needs about three times its
-    buffers: 10.1 GiB of them are refused with 16 GiB available, 4.5 GiB accepted (the run
+    """On a CPU orbax copies what it writes, so a checkpointed run needs about 3.6 times its
+    buffers: 10.1 GiB of them are refused with 16 GiB available, 3.4 GiB accepted (the run
     gets as far as compiling), and a run without checkpoints builds with the 10.1."""
     monkeypatch.setattr(train_module, "available_memory", lambda n_seeds: (16 * 2**30, train_module.HOST))
 
@@ -87,13 +87,13 @@ def test_a_checkpointed_run_on_a_cpu_needs_room_for_its_writes_too(tiny, tmp_pat
 
     monkeypatch.setattr(run_module, "_compiled", compiled)
     big = dataclasses.replace(tiny, buffer_size=45_000_000)  # 10.1 GiB: 45 million transitions of 241 bytes
-    message = r"replay buffers need 10\.1 GiB .*, and a run that writes checkpoints on a CPU about 3 times that \(30\.3 GiB"
+    message = r"replay buffers need 10\.1 GiB .*, and a run that writes checkpoints on a CPU about 3.6 times that \(36\.4 GiB"
     with pytest.raises(ValueError, match=message):
         run(big, tmp_path / "run")
     assert not (tmp_path / "run").exists()
     assert make_trainer(big).learner.buffer_bytes == 45_000_000 * 241
     with pytest.raises(RuntimeError, match="compiling"):
-        run(dataclasses.replace(tiny, buffer_size=20_000_000), tmp_path / "run")
+        run(dataclasses.replace(tiny, buffer_size=15_000_000), tmp_path / "run")
 
 
 def test_available_memory_is_the_machines():
