@@ -24,8 +24,8 @@ A resumed run reads its checkpoint into the state's shapes (`jax.eval_shape`) ra
 than beside a freshly built state, so resuming does not hold the buffers twice either.
 A run started again with the same config resumes from its latest checkpoint and ends exactly as an
 uninterrupted one (tested with SIGKILL and with Ctrl-C, which stops cleanly after
-finishing the checkpoint being written; SIGTERM, a job scheduler's stop, does the same). A run holds its folder (`flock` on `.lock`,
-dropped by the kernel when the process ends, so a kill leaves no stale lock): a second
+finishing the checkpoint being written; SIGTERM, a job scheduler's stop, does the same).
+A run holds its folder (`flock` on `.lock`, dropped by the kernel when the process ends, so a kill leaves no stale lock): a second
 run into the same folder is refused. A metrics line is written whole and flushed to disk
 before its checkpoint; a cut last line (a kill mid-write) is dropped on resume.
 """

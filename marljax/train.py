@@ -218,9 +218,8 @@ CPU_CHECKPOINT_FOOTPRINT = 3.6
 def check_memory(config: TrainConfig, needed: int, checkpointed: bool = False) -> None:
     """Refuses a config whose replay buffers (`needed` bytes) do not fit in the memory
     available now. The jitted program updates the buffers in place (XLA aliases the donated
-    state: XLA's memory analysis of one TarMAC period gives 0.04 GiB of temporaries beside
-    0.38 GiB of buffers), so a run without checkpoints
-    needs room for them once. A checkpointed run (`marljax.run`) on an accelerator copies
+    state: its memory analysis of one TarMAC period gives 0.04 GiB of temporaries beside
+    0.38 GiB of buffers), so a run without checkpoints needs room for them once. A checkpointed run (`marljax.run`) on an accelerator copies
     the whole state into host RAM after each period and trains on while orbax writes it, so
     the host must hold the buffers too; on a CPU the writes need room as well
     (`CPU_CHECKPOINT_FOOTPRINT` times the buffers in all)."""
