@@ -25,8 +25,8 @@ than beside a freshly built state, so resuming does not hold the buffers twice e
 A run started again with the same config resumes from its latest checkpoint and ends exactly as an
 uninterrupted one (tested with SIGKILL and with Ctrl-C, which stops cleanly after
 finishing the checkpoint being written; SIGTERM, a job scheduler's stop, does the same).
-A run holds its folder (`flock` on `.lock`, dropped by the kernel when the process ends, so a kill leaves no stale lock): a second
-run into the same folder is refused. A metrics line is written whole and flushed to disk
+A run holds its folder (`flock` on `.lock`, dropped by the kernel when the process ends,
+so a kill leaves no stale lock): a second run into the same folder is refused. A metrics line is written whole and flushed to disk
 before its checkpoint; a cut last line (a kill mid-write) is dropped on resume.
 """
 
