@@ -286,7 +286,8 @@ def _joined_evaluation(evaluations: list[dict], weights: list[int]) -> dict:
 
 def _joined_conditions(parts: list[dict]) -> dict:
     """The run conditions of parts trained one after another, weighted by their seconds (None
-    where a part did not count one; a niceness only where the parts share it)."""
+    where a part did not count one; a niceness and the cores allowed only where the parts
+    share them)."""
     seconds = [part["seconds"] for part in parts]
 
     def weighted(key: str) -> float | None:
@@ -295,11 +296,15 @@ def _joined_conditions(parts: list[dict]) -> dict:
             return None
         return round(sum(s * v for s, v in zip(seconds, values)) / sum(seconds), 2)
 
-    niceness = {part["run_conditions"]["niceness"] for part in parts}
+    def shared(key: str) -> int | None:
+        values = {part["run_conditions"].get(key) for part in parts}  # None where a part predates the field
+        return values.pop() if len(values) == 1 else None
+
     return {
         "cores_used": weighted("cores_used"),
         "load_average": weighted("load_average"),
-        "niceness": niceness.pop() if len(niceness) == 1 else None,
+        "niceness": shared("niceness"),
+        "cores_allowed": shared("cores_allowed"),
     }
 
 
@@ -341,8 +346,9 @@ def run_usage(spent: dict) -> dict:
     its record: the cores it kept busy on average (process CPU time over wall time; None where
     an earlier process of a resumed cell did not count it), the machine's mean one-minute load
     average at the ends of its evaluation periods (the cell itself included: above the cores
-    it used, something else was running beside it), and the niceness of the process that
-    finished it (a resumed cell's earlier processes may have run at another)."""
+    it used, something else was running beside it), and the niceness and the number of cores
+    it was allowed to run on (`taskset`) of the process that finished it (a resumed cell's
+    earlier processes may have run otherwise)."""
     loads = spent["load_averages"]
     cpu = spent.get("cpu_seconds")
     return {
@@ -350,6 +356,7 @@ def run_usage(spent: dict) -> dict:
         "cores_used": None if cpu is None else round(cpu / spent["seconds"], 2),
         "load_average": round(float(np.mean(loads)), 2) if loads else None,
         "niceness": os.nice(0),
+        "cores_allowed": len(os.sched_getaffinity(0)),
     }
 
 

@@ -4,6 +4,7 @@ seeds ends as one trained at once; a diverged cell says how to start it again; a
 trained cell of another config is refused before anything compiles."""
 
 import json
+import os
 
 import jax
 import numpy as np
@@ -27,17 +28,30 @@ def test_a_stopped_cell_resumes_from_its_last_checkpoint(tmp_path):
     assert resumed["metrics"] == straight["metrics"] and resumed["best"] == straight["best"]
     assert not work.exists() and (tmp_path / "cells" / "cell.best.msgpack").exists()  # checkpoints gone, actors kept
     conditions = resumed["run_conditions"]  # counted over both processes
-    assert conditions["cores_used"] > 0 and conditions["load_average"] > 0 and set(conditions) == {"cores_used", "load_average", "niceness"}
+    assert conditions["cores_used"] > 0 and conditions["load_average"] > 0 and set(conditions) == {"cores_used", "load_average", "niceness", "cores_allowed"}
 
 
 def test_a_record_says_what_its_training_used():
     spent = {"seconds": 200.0, "cpu_seconds": 300.0, "load_averages": [1.5, 2.5]}
     usage = cells.run_usage(spent)
     assert usage["seconds"] == 200.0 and usage["cores_used"] == 1.5 and usage["load_average"] == 2.0
-    assert isinstance(usage["niceness"], int)
+    assert isinstance(usage["niceness"], int) and usage["cores_allowed"] == len(os.sched_getaffinity(0))
     # A resumed cell whose first process did not count CPU time, with no period finished since:
     assert cells.run_usage({"seconds": 5.0, "load_averages": []})["cores_used"] is None
     assert cells.run_usage({"seconds": 5.0, "load_averages": []})["load_average"] is None
+
+
+def test_parts_join_their_run_conditions():
+    def part(seconds, cores_used, cores_allowed):
+        conditions = {"cores_used": cores_used, "load_average": 2.0, "niceness": 0, "cores_allowed": cores_allowed}
+        return {"seconds": seconds, "run_conditions": conditions}
+
+    joined = cells._joined_conditions([part(100.0, 1.0, 1), part(300.0, 0.6, 1)])
+    assert joined == {"cores_used": 0.7, "load_average": 2.0, "niceness": 0, "cores_allowed": 1}  # weighted by seconds
+    older = part(100.0, 1.0, 2)
+    del older["run_conditions"]["cores_allowed"]  # a part trained before the field
+    assert cells._joined_conditions([older, part(300.0, 0.6, 1)])["cores_allowed"] is None
+    assert cells._joined_conditions([part(100.0, 1.0, 2), part(300.0, 0.6, 1)])["cores_allowed"] is None
 
 
 def test_a_diverged_cell_says_how_to_start_it_again(tmp_path, monkeypatch):
