@@ -1,6 +1,8 @@
 # Two commands set up and run everything: `make train` and `make test`.
 # Each creates .venv when it is missing and installs into it exactly what the lock names
-# (requirements.lock: versions and hashes), then the project itself with no dependencies
+# (requirements.lock: versions and hashes; --no-deps, so pip resolves nothing: with resolution,
+# pip 23.2 took a new google-api-core release in through the [grpc] extra of a locked package),
+# checks that the lock is complete (pip check), then the project itself with no dependencies
 # and no build isolation, so that no release of anything can change what gets installed.
 PYTHON ?= python3
 VENV := .venv
@@ -11,7 +13,8 @@ UV_VERSION := 0.13.15
 # The venv's own pip is the one bundled with the Python (ensurepip): not upgraded from the network.
 define install_locked
 	test -d $(1) || $(PYTHON) -m venv $(1)
-	$(1)/bin/python -m pip install --quiet --quiet --require-hashes -r $(2)
+	$(1)/bin/python -m pip install --quiet --quiet --require-hashes --no-deps -r $(2)
+	$(1)/bin/python -m pip check
 	$(1)/bin/python -m pip install --quiet --quiet --no-deps --no-build-isolation -e .
 	touch $@
 endef

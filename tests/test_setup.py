@@ -91,12 +91,16 @@ def test_the_readme_commands_install_only_from_the_lock():
 
     def recipe(target: str) -> list[str]:  # what make would run on a fresh machine, without running it
         dry = subprocess.run(["make", "-n", "-B", target], cwd=ROOT, capture_output=True, text=True, check=True)
-        return [line for line in dry.stdout.splitlines() if "pip install" in line]
+        return [line for line in dry.stdout.splitlines() if "pip install" in line or "pip check" in line]
 
     for target, lock in ((".venv/.installed", "requirements.lock"), (".venv-bench/.installed", "requirements-bench.lock")):
         installs = recipe(target)
-        assert len(installs) == 2, installs
-        assert f"--require-hashes -r {lock}" in installs[0]
-        assert "--no-deps --no-build-isolation -e ." in installs[1]
+        assert len(installs) == 3, installs
+        # --no-deps: pip installs the lock's files and resolves nothing, so a release cannot enter
+        # (pip 23.2 let google-api-core 2.46.2 in through the [grpc] extra of a locked package);
+        # pip check then fails the set-up if the lock misses a dependency.
+        assert f"--require-hashes --no-deps -r {lock}" in installs[0]
+        assert installs[1].endswith("pip check")
+        assert "--no-deps --no-build-isolation -e ." in installs[2]
     for target in ("train", "test", "test-slow"):
         assert recipe(target) == recipe(".venv/.installed")
