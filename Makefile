@@ -11,9 +11,14 @@ LOCK_VENV := .venv-lock
 UV_VERSION := 0.13.15
 
 # The venv's own pip is the one bundled with the Python (ensurepip): not upgraded from the network.
+# The lock's setuptools goes in first, and the lock's few sdists (gym, antlr4-python3-runtime, vmas
+# and benchmarl, all in the bench lock) are built with it: pip's build isolation would fetch the
+# newest setuptools from the index for each, so a setuptools release could break the set-up.
 define install_locked
 	test -d $(1) || $(PYTHON) -m venv $(1)
-	$(1)/bin/python -m pip install --quiet --quiet --require-hashes --no-deps -r $(2)
+	sed -n '/^setuptools==/,/^[^ ]/{/^setuptools==\|^ *--hash/p}' $(2) > $(1)/build-backend.txt
+	$(1)/bin/python -m pip install --quiet --quiet --require-hashes --no-deps -r $(1)/build-backend.txt
+	$(1)/bin/python -m pip install --quiet --quiet --require-hashes --no-deps --no-build-isolation -r $(2)
 	$(1)/bin/python -m pip check
 	$(1)/bin/python -m pip install --quiet --quiet --no-deps --no-build-isolation -e .
 	touch $@

@@ -91,16 +91,24 @@ def test_the_readme_commands_install_only_from_the_lock():
 
     def recipe(target: str) -> list[str]:  # what make would run on a fresh machine, without running it
         dry = subprocess.run(["make", "-n", "-B", target], cwd=ROOT, capture_output=True, text=True, check=True)
-        return [line for line in dry.stdout.splitlines() if "pip install" in line or "pip check" in line]
+        return [line for line in dry.stdout.splitlines() if "pip install" in line or "pip check" in line or line.startswith("sed ")]
 
     for target, lock in ((".venv/.installed", "requirements.lock"), (".venv-bench/.installed", "requirements-bench.lock")):
-        installs = recipe(target)
-        assert len(installs) == 3, installs
+        venv = target.split("/")[0]
+        extract, backend, installs, check, project = recipe(target)
+        # The lock's setuptools first, alone: the lock's sdists are then built with it, without
+        # build isolation, which would fetch the newest setuptools from the index.
+        command, written = extract.split(" > ")
+        assert written == f"{venv}/build-backend.txt" and f" {lock}" in command
+        extracted = subprocess.run(command, shell=True, cwd=ROOT, capture_output=True, text=True, check=True).stdout
+        assert extracted.startswith(f"setuptools=={pins(lock)['setuptools']} ") and extracted.count("--hash=sha256:") >= 1
+        assert all(line.startswith(("setuptools==", "    --hash=")) for line in extracted.splitlines()), extracted
+        assert f"--require-hashes --no-deps -r {written}" in backend
         # --no-deps: pip installs the lock's files and resolves nothing, so a release cannot enter
         # (pip 23.2 let google-api-core 2.46.2 in through the [grpc] extra of a locked package);
         # pip check then fails the set-up if the lock misses a dependency.
-        assert f"--require-hashes --no-deps -r {lock}" in installs[0]
-        assert installs[1].endswith("pip check")
-        assert "--no-deps --no-build-isolation -e ." in installs[2]
+        assert f"--require-hashes --no-deps --no-build-isolation -r {lock}" in installs
+        assert check.endswith("pip check")
+        assert "--no-deps --no-build-isolation -e ." in project
     for target in ("train", "test", "test-slow"):
         assert recipe(target) == recipe(".venv/.installed")
