@@ -5,8 +5,8 @@ Each algorithm as chapter 4 trains it (`experiments.chapter4.budgets`: section 4
 environments, one update round per 100 frames, minibatches of 1,024, a buffer of 10^6), one
 run (one seed), in this one process: frames (collected transitions) per second over one
 evaluation period of `--frames` frames after the warm-up, compilation excluded, best of 2
-(`common.frames_per_second`), and the seconds XLA took to compile that period. The last
-column extrapolates one seed of the thesis's Formation N = 4 budget (50,000 episodes of 50
+consecutive periods, the state donated as a run donates it (`common.frames_per_second`),
+and the seconds XLA took to compile that period. The last column extrapolates one seed of the thesis's Formation N = 4 budget (50,000 episodes of 50
 steps: 2.5 million frames) from the measured rate; it is not run.
 
 Writes benchmarks/results/algorithm_throughput.md (or --out). `--algos` measures a subset.
@@ -62,7 +62,7 @@ def main() -> None:
         "",
         "Chapter 4's configuration of each (64-unit networks, its chapter 4 settings; 10 environments, one update round"
         f" per 100 frames, minibatches of 1,024, buffer 10^6), one seed. Frames per second over one period of"
-        f" {args.frames:,} frames after the warm-up, compilation excluded, best of 2; the compile is the period's program.",
+        f" {args.frames:,} frames after the warm-up, compilation excluded, best of 2 consecutive periods (the state donated, as in a run); the compile is the period's program.",
         "",
         "| algorithm | frames/s | / MADDPG | compile (s) | one seed of the thesis budget, extrapolated (min) |",
         "|---|---:|---:|---:|---:|",

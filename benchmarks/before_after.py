@@ -5,9 +5,11 @@
 The earlier commit's tree is exported (`git archive`) to a temporary folder, and each
 measurement runs in a fresh Python process on one tree or the other, in alternation
 (base, this checkout, base, ...), so that both see the same machine over the same minutes.
-A measurement is `train_throughput.marljax_seconds` of that tree: frames per second of
-one whole evaluation period of training (collection, update rounds, evaluation) after the
-warm-up, compilation excluded, best of 2; the reported figure is the best of `--rounds`
+A measurement is that tree's own timer (`common.period_seconds`, before 2026-12-25
+`train_throughput.marljax_seconds`, which did not donate the state and so also timed a copy
+of the replay buffer: compare trees on either side of that change with care): frames per
+second of one whole evaluation period of training (collection, update rounds, evaluation)
+after the warm-up, compilation excluded, best of 2; the reported figure is the best of `--rounds`
 processes, the order of the trees swapped from round to round. MADDPG and MD-MADDPG on
 Cooperative Navigation with 2 agents (chapter 3), the thesis schedule (10 environments,
 an update round every 100 frames, minibatches of 1,024) and 64-unit networks (MD-MADDPG:
@@ -39,13 +41,16 @@ MEASURE = """
 import dataclasses, sys
 sys.path.insert(0, "benchmarks")
 from marljax.config import TrainConfig
-from train_throughput import marljax_seconds
+try:
+    from common import period_seconds
+except ImportError:  # a tree from before 2026-12-25
+    from train_throughput import marljax_seconds as period_seconds
 algo, frames, warmup = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 config = TrainConfig(env="cn", algo=algo, n_agents=2, total_steps=warmup + frames, learning_starts=warmup,
                      eval_every=frames, eval_episodes=10, actor_hidden=(64, 64), critic_hidden=(64, 64))
 sizes = dict(encoder_hidden=(64,), embedding_size=32, context_size=32, memory_size=32, action_hidden=(64,))
 config = config.replace(**sizes) if hasattr(config, "replace") else dataclasses.replace(config, **sizes)
-print(frames / marljax_seconds(config))
+print(frames / period_seconds(config))
 """
 
 

@@ -218,7 +218,7 @@ def main() -> None:
         "",
         f"Thesis schedule: 10 environments, one update round per 100 frames, minibatches of 1,024, buffer 10^6; 64-unit"
         f" networks (CDC: section 4.3.2's defaults; MADDPG: actors and critics (64, 64)). Frames per second over one"
-        f" period of {args.frames:,} frames after the warm-up, compilation excluded, best of 2.",
+        f" period of {args.frames:,} frames after the warm-up, compilation excluded, best of 2 consecutive periods (the state donated, as in a run).",
         "",
         "| agents | MADDPG (frames/s) | CDC (frames/s) | CDC / MADDPG | CDC update round (ms)"
         " | same round, uniform weights (ms) | heat kernel and phi_s's share |",

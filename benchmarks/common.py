@@ -12,7 +12,7 @@ import jax
 from marljax.report import machine
 from marljax.train import make_trainer
 
-__all__ = ["best_time", "frames_per_second", "machine", "parallel_env_runner", "quote_in_readme", "versions", "write_results"]
+__all__ = ["best_time", "frames_per_second", "machine", "parallel_env_runner", "period_seconds", "quote_in_readme", "versions", "write_results"]
 
 README = Path(__file__).parent.parent / "README.md"
 
@@ -40,21 +40,35 @@ def best_time(fn, *args, repeats: int = 50) -> float:
     return min(times)
 
 
-def frames_per_second(cfg, timings: dict | None = None) -> float:
-    """Training frames (collected transitions) per second over one evaluation period after
-    the warm-up, compiled first; best of 2. `timings` gets the compile's seconds."""
+def period_seconds(cfg, seeds: int = 1, repeats: int = 2, timings: dict | None = None) -> float:
+    """The best wall time of one evaluation period of training after the warm-up (collection,
+    replay, updates, evaluation) of `seeds` runs vmapped, over `repeats` consecutive periods,
+    compiled first; `timings` gets the compile's seconds. The state is donated from one period
+    to the next, as `marljax.run` donates it: without that, each call first copies the replay
+    buffer, timed as training, most where transitions are large. Alternating the two timers in
+    one process on Formation N = 4 (algorithm_throughput's configs, 5,000-frame periods, alone
+    on the 2-core AMD EPYC, 2026-12-25; an ad-hoc check, not kept in a results file): TarMAC
+    (2,019 bytes a transition) 3,998 and 5,547 frames/s donated against 2,631 and 3,398 not;
+    CDC 2,155 and 2,142 against 1,539 and 1,763; MADDPG 8,272 and 8,425 against 7,105 and
+    9,600, no difference beyond the noise (results/before_after_timer.md: 1.03x on 2-agent
+    CN). The periods may run past `cfg.total_steps`, which sets only how many a run has."""
     trainer = make_trainer(cfg)
-    state = jax.block_until_ready(jax.jit(trainer.init)(jax.random.key(0)))
+    state = jax.block_until_ready(jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.key(0), seeds)))
     start = time.perf_counter()
-    advance = jax.jit(functools.partial(trainer.advance, n_periods=1)).lower(state).compile()
+    advance = jax.jit(jax.vmap(functools.partial(trainer.advance, n_periods=1)), donate_argnums=0).lower(state).compile()
     if timings is not None:
         timings["compile_seconds"] = time.perf_counter() - start
-    seconds = []
-    for _ in range(2):
+    times = []
+    for _ in range(repeats):
         start = time.perf_counter()
-        jax.block_until_ready(advance(state))
-        seconds.append(time.perf_counter() - start)
-    return cfg.eval_every / min(seconds)
+        state, _ = jax.block_until_ready(advance(state))
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def frames_per_second(cfg, timings: dict | None = None) -> float:
+    """Training frames (collected transitions) per second of one run: `period_seconds`'s best of 2."""
+    return cfg.eval_every / period_seconds(cfg, timings=timings)
 
 
 def parallel_env_runner(env, n_steps: int):

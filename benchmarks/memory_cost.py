@@ -30,8 +30,8 @@ from marljax.config import TrainConfig
 from marljax.train import make_trainer
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import best_time, machine, versions, write_results  # noqa: E402
-from train_throughput import SCHEDULES, marljax_seconds  # noqa: E402
+from common import best_time, machine, period_seconds, versions, write_results  # noqa: E402
+from train_throughput import SCHEDULES  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).parent / "results" / "memory_cost.md"
 WARMUP = SCHEDULES["thesis"].warmup  # the fewest whole collections that hold a minibatch
@@ -75,7 +75,7 @@ def main() -> None:
     if args.frames < 100 or args.frames % 100:
         parser.error("--frames must be a positive multiple of 100")
 
-    fps = {algo: args.frames / marljax_seconds(config(algo, args.frames)) for algo in ("maddpg", "md_maddpg")}
+    fps = {algo: args.frames / period_seconds(config(algo, args.frames)) for algo in ("maddpg", "md_maddpg")}
     for algo, value in fps.items():
         print(f"{algo}: {value:,.0f} frames/s", flush=True)
     cost = scan_cost(config("md_maddpg", args.frames))
@@ -88,7 +88,7 @@ def main() -> None:
         f"Versions: {versions()}.",
         "Cooperative Navigation, 2 agents, the thesis schedule and section 3.4.2's networks (MADDPG actors 512-256;"
         " MD-MADDPG encoder 512, M = H = E = 200, action selector 256; critics 1024-512-256); frames per second of"
-        f" whole training over {args.frames:,} frames after a {WARMUP:,}-frame warm-up, compilation excluded, best of 2.",
+        f" whole training over {args.frames:,} frames after a {WARMUP:,}-frame warm-up, compilation excluded, best of 2 consecutive periods (the state donated, as in a run).",
         "",
         "| algorithm | frames / s | cost / MADDPG |",
         "|---|---:|---:|",

@@ -43,13 +43,12 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 
 from marljax.config import TrainConfig
 from marljax.train import make_trainer
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import best_time, machine, quote_in_readme, versions, write_results  # noqa: E402
+from common import best_time, machine, period_seconds, quote_in_readme, versions, write_results  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).parent / "results" / "train_throughput.md"
 UPDATE_EVERY = 100  # frames per update round in both schedules: the thesis's update-to-data ratio
@@ -100,20 +99,6 @@ def config(schedule: Schedule, hidden: int, continuous: bool, frames: int) -> Tr
         actor_hidden=(hidden, hidden),
         critic_hidden=(hidden, hidden),
     )
-
-
-def marljax_seconds(cfg: TrainConfig, seeds: int = 1, repeats: int = 2) -> float:
-    """Best wall time of the training period (all but the warm-up), after compiling it."""
-    trainer = make_trainer(cfg)
-    keys = jax.vmap(jax.random.key)(jnp.arange(seeds))
-    state = jax.block_until_ready(jax.jit(jax.vmap(trainer.init))(keys))
-    advance = jax.jit(jax.vmap(functools.partial(trainer.advance, n_periods=1))).lower(state).compile()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(advance(state))
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 PARTS = ("collection", "buffer draws", "critic updates", "actor updates", "target updates", "evaluation")
@@ -240,8 +225,8 @@ def main() -> None:
     rows, profiles, measured = [], {}, {}
     for schedule in SCHEDULES.values():
         for hidden in HIDDEN:
-            discrete = args.frames / marljax_seconds(config(schedule, hidden, False, args.frames))
-            continuous = args.frames / marljax_seconds(config(schedule, hidden, True, args.frames))
+            discrete = args.frames / period_seconds(config(schedule, hidden, False, args.frames))
+            continuous = args.frames / period_seconds(config(schedule, hidden, True, args.frames))
             peer = max(benchmarl_in_worker(schedule, hidden, args.benchmarl_frames) for _ in range(2))
             profiles[schedule.name, hidden] = profile(config(schedule, hidden, True, args.frames))
             measured[schedule.name, hidden] = schedule.collection / continuous
@@ -266,7 +251,7 @@ def main() -> None:
 
     scaling = []
     for seeds in (1, 2, 4, 8):
-        seconds = marljax_seconds(config(SCHEDULES["thesis"], 64, False, args.scaling_frames), seeds, repeats=1)
+        seconds = period_seconds(config(SCHEDULES["thesis"], 64, False, args.scaling_frames), seeds, repeats=1)
         scaling.append((seeds, seconds))
         print(f"{seeds} seeds: {seconds:.2f} s", flush=True)
     one = scaling[0][1]
@@ -311,7 +296,7 @@ def main() -> None:
         f"Versions: {versions()}.",
         f"Schedules, both one update round per {UPDATE_EVERY} frames: {schedules}. Minibatches of {BATCH:,} from a"
         " buffer of 10^6; two hidden layers per actor and critic. Frames (transitions collected) per second of whole"
-        " training (collection, replay, updates, evaluation), compilation excluded, best of 2: marljax over"
+        " training (collection, replay, updates, evaluation), compilation excluded, best of 2 (marljax: consecutive periods, the state donated as in a run): marljax over"
         f" {args.frames:,} frames after a warm-up of the fewest whole collections that hold a minibatch, BenchMARL"
         f" over {args.benchmarl_frames:,} frames by its own training-loop timer, in processes of their own, right"
         " after. BenchMARL's MADDPG has continuous actions only: the like-for-like ratio is marljax continuous /"
