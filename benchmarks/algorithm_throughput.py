@@ -6,8 +6,9 @@ environments, one update round per 100 frames, minibatches of 1,024, a buffer of
 run (one seed), in this one process: frames (collected transitions) per second over one
 evaluation period of `--frames` frames after the warm-up, compilation excluded, best of 2
 consecutive periods, the state donated as a run donates it (`common.frames_per_second`),
-and the seconds XLA took to compile that period. The last column extrapolates one seed of the thesis's Formation N = 4 budget (50,000 episodes of 50
-steps: 2.5 million frames) from the measured rate; it is not run.
+and the seconds XLA took to compile that period. The last column extrapolates one seed of
+the thesis's Formation N = 4 budget (50,000 episodes of 50 steps: 2.5 million frames) from
+the measured rate; it is not run.
 
 Writes benchmarks/results/algorithm_throughput.md (or --out). `--algos` measures a subset.
 """
