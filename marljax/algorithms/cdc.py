@@ -42,8 +42,9 @@ Decisions where the thesis is silent (settings of `CDCSettings`):
   Algorithm 2 lists Q_theta_1..Q_theta_N with per-agent rewards r_i. The swarm tasks give
   every agent the same reward, where the two coincide; one shared LSTM is the default,
   `shared_critic=False` gives each agent its own. Where rewards are per agent (the drones),
-  the shared value fits the mean of the active agents' targets; one critic per drone did
-  no better there (experiments/chapter5/README.md), so the default stays.
+  the shared value fits the mean of the active agents' targets; with one critic per drone
+  CDC stayed as far below the other methods there (experiments/chapter5/README.md), so the
+  default stays.
 - **The done mask**: the thesis writes y = r + gamma Q' with no mask. A success step of
   Formation and Line ends the episode (a true terminal state), so the learner does not
   bootstrap through it, as for every algorithm; reaching the step limit is not terminal.
