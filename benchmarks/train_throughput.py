@@ -10,8 +10,8 @@ compilation excluded. Two schedules of that same update-to-data ratio:
   (marljax's `updates_per_round=60`), where BenchMARL's per-iteration overhead is spread
   over 60 times the work.
 
-- marljax: `make_trainer(...)`, one evaluation period jitted, timed after compiling
-  (best of 2); discrete actions (the thesis's Gumbel-Softmax) and continuous ones.
+- marljax: `common.period_seconds`, one evaluation period jitted, timed after compiling
+  (best of 2 consecutive periods, the state donated as a run donates it); discrete actions (the thesis's Gumbel-Softmax) and continuous ones.
 - BenchMARL's MADDPG on VMAS `simple_spread` (torch, CPU, the environments of a
   collection batched in one VMAS environment, torch threads = cores), each schedule set
   through BenchMARL's own off-policy fields, with the same batch, buffer, layer sizes
